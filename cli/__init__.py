@@ -1,0 +1,1 @@
+"""The penalopt command line (installed as the ``penalopt_cli`` package)."""

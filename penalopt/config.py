@@ -1,0 +1,294 @@
+"""Study files: the YAML schema, loading, overrides and every check a user can fail.
+
+Every problem is reported as a ConfigError that names the file, the field (as
+a dotted path) and what is allowed. Loading never constructs Python objects
+from YAML tags (safe loading) and refuses duplicate keys.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from .errors import ConfigError
+from .mechanisms import MECHANISMS
+from .optimizers import OPTIMIZERS, Termination
+
+
+# -- YAML loading ----------------------------------------------------------------------
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """SafeLoader that refuses a key given twice in one mapping."""
+
+
+def _construct_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False):
+    seen: set = set()
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        if key in seen:
+            raise yaml.constructor.ConstructorError(
+                None, None, f"duplicate key {key!r}", key_node.start_mark
+            )
+        seen.add(key)
+    return loader.construct_mapping(node, deep=deep)
+
+
+_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+
+
+def load_yaml(path: Path) -> dict[str, Any]:
+    where = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError("file not found", file=where) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"cannot read the file ({exc.__class__.__name__}: {exc})", file=where) from None
+    try:
+        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ConfigError(f"not valid YAML{at}: {problem}", file=where) from None
+    if data is None:
+        raise ConfigError("the file is empty; a study is a mapping with name, mechanism, parameters, penalty, optimizer", file=where)
+    if not isinstance(data, dict):
+        raise ConfigError(f"a study file must be a mapping of keys, not a {type(data).__name__}", file=where)
+    return data
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """'penalty.slope=50' -> (['penalty', 'slope'], 50); the value is read as YAML."""
+    if "=" not in text:
+        raise ConfigError(f"override {text!r} must look like key.path=value", field="--set")
+    key, _, raw = text.partition("=")
+    path = [p for p in key.strip().split(".")]
+    if not key.strip() or any(not p for p in path):
+        raise ConfigError(f"override {text!r} has an empty key", field="--set")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else None
+    except yaml.YAMLError:
+        raise ConfigError(f"override {text!r}: the value is not valid YAML", field="--set") from None
+    return path, value
+
+
+def apply_overrides(data: dict[str, Any], overrides: list[str], *, file: str) -> dict[str, Any]:
+    for text in overrides:
+        path, value = parse_override(text)
+        node = data
+        for i, part in enumerate(path[:-1]):
+            nxt = node.get(part) if isinstance(node, dict) else None
+            if nxt is None:
+                nxt = {}
+                node[part] = nxt
+            if not isinstance(nxt, dict):
+                raise ConfigError(f"cannot set {text!r}: {'.'.join(path[: i + 1])} is not a mapping", file=file, field=".".join(path))
+            node = nxt
+        node[path[-1]] = value
+    return data
+
+
+# -- schema ----------------------------------------------------------------------------
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class MechanismSpec(_Strict):
+    name: str
+    objective: str
+    options: dict[str, Any] = Field(default_factory=dict)
+
+
+class BoundSpec(_Strict):
+    lower: float
+    upper: float
+    unit: str | None = None  # optional; if given it must match the mechanism's unit
+
+
+class PenaltySpec(_Strict):
+    G: dict[str, float]
+    slope: float = Field(100.0, ge=0)
+    eps: dict[str, float] = Field(default_factory=dict)
+    iter_max: int = Field(20, ge=1, le=10_000)
+    nr_tol: float = Field(1e-10, gt=0)
+    extension: Literal["linear", "discontinuous"] = "linear"
+    bound: float | None = None
+    distance: Literal["scaled", "raw"] = "scaled"
+    bisection_tol: float = Field(1e-6, gt=0)
+    max_bisections: int = Field(60, ge=1, le=200)
+
+
+class StudySpec(_Strict):
+    name: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+    description: str = ""
+    mechanism: MechanismSpec
+    parameters: dict[str, BoundSpec]
+    start: dict[str, float] | None = None
+    penalty: PenaltySpec
+    optimizer: dict[str, Any]
+    seed: int = Field(0, ge=0, le=2**63 - 1)
+    output: str = "results"
+    workers: int = Field(1, ge=1, le=1024)
+
+    @field_validator("optimizer")
+    @classmethod
+    def _has_name(cls, v: dict[str, Any]) -> dict[str, Any]:
+        if "name" not in v:
+            raise ValueError("needs a name: one of " + ", ".join(sorted(OPTIMIZERS)))
+        return v
+
+
+def _loc(loc: tuple) -> str:
+    return ".".join(str(p) for p in loc)
+
+
+def _suggest(word: str, choices) -> str:
+    close = difflib.get_close_matches(str(word), list(choices), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def _pydantic_error(exc: ValidationError, file: str, prefix: str = "", allowed: dict[str, list[str]] | None = None) -> ConfigError:
+    errors = exc.errors()
+    err = errors[0]
+    field = _loc(err["loc"])
+    if prefix:
+        field = f"{prefix}.{field}" if field else prefix
+    if err["type"] == "extra_forbidden":
+        parent = _loc(err["loc"][:-1])
+        names = (allowed or {}).get(parent, [])
+        msg = f"unknown key{_suggest(err['loc'][-1], names)}" + (f"; allowed: {', '.join(names)}" if names else "")
+    elif err["type"] == "missing":
+        msg = "is required"
+    else:
+        msg = err["msg"]
+        if "input" in err and not isinstance(err["input"], (dict, list)):
+            msg += f" (got {err['input']!r})"
+    more = f" (and {len(errors) - 1} more problem{'s' if len(errors) > 2 else ''})" if len(errors) > 1 else ""
+    return ConfigError(msg + more, file=file, field=field)
+
+
+def _allowed_keys() -> dict[str, list[str]]:
+    return {
+        "": list(StudySpec.model_fields),
+        "mechanism": list(MechanismSpec.model_fields),
+        "penalty": list(PenaltySpec.model_fields),
+    }
+
+
+def _check_finite(node: Any, path: str, file: str) -> None:
+    if isinstance(node, dict):
+        for k, v in node.items():
+            _check_finite(v, f"{path}.{k}" if path else str(k), file)
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            _check_finite(v, f"{path}[{i}]", file)
+    elif isinstance(node, float) and not math.isfinite(node):
+        raise ConfigError(f"must be a finite number (got {node})", file=file, field=path)
+    elif isinstance(node, float) and abs(node) > 1e300:
+        raise ConfigError(f"number too large (got {node})", file=file, field=path)
+
+
+def validate_study(data: dict[str, Any], *, file: str) -> StudySpec:
+    """Schema checks plus the checks that need the registries (names, bounds, G inside)."""
+    _check_finite(data, "", file)
+    try:
+        spec = StudySpec.model_validate(data)
+    except ValidationError as exc:
+        raise _pydantic_error(exc, file, allowed=_allowed_keys()) from None
+
+    mname = spec.mechanism.name
+    if mname not in MECHANISMS:
+        raise ConfigError(f"unknown mechanism {mname!r}{_suggest(mname, MECHANISMS)}; allowed: {', '.join(sorted(MECHANISMS))}",
+                          file=file, field="mechanism.name")
+    mech = MECHANISMS[mname]
+    if spec.mechanism.objective not in mech.objectives:
+        raise ConfigError(f"unknown objective {spec.mechanism.objective!r} for {mname}; allowed: {', '.join(mech.objectives)}",
+                          file=file, field="mechanism.objective")
+    names = [p.name for p in mech.parameters]
+    units = {p.name: p.unit for p in mech.parameters}
+
+    def check_design(design: dict[str, float], field: str, inside: bool) -> None:
+        for key in design:
+            if key not in units:
+                raise ConfigError(f"unknown parameter {key!r}{_suggest(key, names)}; {mname} has: {', '.join(names)}",
+                                  file=file, field=f"{field}.{key}")
+        missing = [n for n in names if n not in design]
+        if missing:
+            raise ConfigError(f"missing parameter(s) {', '.join(missing)}; {mname} needs all of: {', '.join(names)}",
+                              file=file, field=field)
+        if inside:
+            for n in names:
+                b = spec.parameters[n]
+                if not b.lower <= design[n] <= b.upper:
+                    raise ConfigError(f"{design[n]} {units[n]} is outside the bounds [{b.lower}, {b.upper}] {units[n]}",
+                                      file=file, field=f"{field}.{n}")
+
+    check_design({k: 0.0 for k in spec.parameters}, "parameters", inside=False)
+    for n, b in spec.parameters.items():
+        if not b.lower < b.upper:
+            raise ConfigError(f"lower ({b.lower}) must be smaller than upper ({b.upper})", file=file, field=f"parameters.{n}")
+        if b.unit is not None and b.unit != units[n]:
+            raise ConfigError(f"unit {b.unit!r} does not match the mechanism's unit {units[n]!r} (values are read in {units[n]})",
+                              file=file, field=f"parameters.{n}.unit")
+    check_design(spec.penalty.G, "penalty.G", inside=True)
+    if spec.start is not None:
+        check_design(spec.start, "start", inside=True)
+
+    thresholds = {t.name: t for t in mech.thresholds}
+    for key, val in spec.penalty.eps.items():
+        if key not in thresholds:
+            raise ConfigError(f"unknown threshold {key!r}{_suggest(key, thresholds)}; {mname} has: "
+                              + ", ".join(f"{t.name} [{t.unit}]" for t in mech.thresholds), file=file, field=f"penalty.eps.{key}")
+        if not val > 0:
+            raise ConfigError(f"must be > 0 (got {val})", file=file, field=f"penalty.eps.{key}")
+    if spec.penalty.extension == "discontinuous" and spec.penalty.bound is None:
+        raise ConfigError("the discontinuous extension needs a bound: a value no better than any feasible design's",
+                          file=file, field="penalty.bound")
+
+    oname = spec.optimizer["name"]
+    if oname not in OPTIMIZERS:
+        raise ConfigError(f"unknown optimizer {oname!r}{_suggest(oname, OPTIMIZERS)}; allowed: {', '.join(sorted(OPTIMIZERS))}",
+                          file=file, field="optimizer.name")
+    split_optimizer(spec, file=file)
+    return spec
+
+
+def split_optimizer(spec: StudySpec, *, file: str = ""):
+    """(optimizer options model, Termination) from the optimizer mapping."""
+    cls = OPTIMIZERS[spec.optimizer["name"]]
+    raw = {k: v for k, v in spec.optimizer.items() if k != "name"}
+    term_keys = set(Termination.model_fields)
+    term = {k: v for k, v in raw.items() if k in term_keys}
+    own = {k: v for k, v in raw.items() if k not in term_keys}
+    allowed = sorted(set(cls.Options.model_fields) | term_keys)
+    try:
+        termination = Termination.model_validate(term)
+    except ValidationError as exc:
+        raise _pydantic_error(exc, file, prefix="optimizer") from None
+    try:
+        options = cls.Options.model_validate(own)
+    except ValidationError as exc:
+        raise _pydantic_error(exc, file, prefix="optimizer", allowed={"": ["name", *allowed]}) from None
+    for key in ("max_evaluations", "max_generations", "stall_generations"):
+        value = getattr(termination, key)
+        if value is not None and value < 1:
+            raise ConfigError(f"must be ≥ 1 (got {value})", file=file, field=f"optimizer.{key}")
+    if termination.max_wall_seconds is not None and not termination.max_wall_seconds > 0:
+        raise ConfigError("must be > 0", file=file, field="optimizer.max_wall_seconds")
+    if all(getattr(termination, k) is None for k in ("max_evaluations", "max_generations", "target", "stall_generations", "max_wall_seconds")) \
+            and not getattr(cls, "self_terminating", False):
+        raise ConfigError("needs at least one stopping test: max_evaluations, max_generations, target, stall_generations or max_wall_seconds",
+                          file=file, field="optimizer")
+    return options, termination
+
+
+def load_study(path: str | Path, overrides: list[str] | None = None) -> StudySpec:
+    path = Path(path)
+    data = load_yaml(path)
+    data = apply_overrides(data, list(overrides or []), file=str(path))
+    return validate_study(data, file=str(path))

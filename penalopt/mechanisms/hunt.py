@@ -1,0 +1,332 @@
+"""The 6-DoF Hunt platform (6-RSS), its closure and its Global Dexterity Index.
+
+The paper's figures of the geometry are not available; the model below is a
+reconstruction chosen because it reproduces the paper's figures (GDI at G and at
+the paper's optimum). docs/hunt.md gives the equations and the reasons.
+
+Lengths are in mm, angles in degrees, LC in 1/mm (see docs/hunt.md on why the
+characteristic "length" of Table II is an inverse length here).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..assembly import newton_raphson
+from .base import AssemblySettings, Mechanism, MechanismResult, Objective, Parameter, Threshold
+
+PAIR_ANGLES_DEG = (0.0, 120.0, 240.0)
+SIDES = (+1.0, -1.0)  # j = ±1, the two actuators of a pair
+
+
+@dataclass(frozen=True)
+class Workspace:
+    """The poses over which the GDI is averaged (eq. 26), with a continuation tree.
+
+    ``offsets`` (P, 3) are platform-centre positions relative to (0, 0, zc);
+    ``rotations`` (P, 3, 3) the platform orientations; ``parent[j]`` the pose
+    whose solution seeds Newton–Raphson at pose j; ``rings`` the poses solved
+    together at each continuation step (ring 0 is the home pose alone).
+    """
+
+    offsets: np.ndarray
+    rotations: np.ndarray
+    parent: np.ndarray
+    rings: tuple[np.ndarray, ...]
+    labels: np.ndarray
+
+    @property
+    def n_poses(self) -> int:
+        return len(self.offsets)
+
+
+def rotation_rp(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray | float = 0.0) -> np.ndarray:
+    """R = Rz(yaw) Ry(pitch) Rx(roll) for angles in radians (broadcast), shape (..., 3, 3)."""
+    roll, pitch, yaw = np.broadcast_arrays(np.asarray(roll, float), np.asarray(pitch, float), np.asarray(yaw, float))
+    cr, sr = np.cos(roll), np.sin(roll)
+    cp, sp = np.cos(pitch), np.sin(pitch)
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    r = np.empty(roll.shape + (3, 3))
+    r[..., 0, 0] = cy * cp
+    r[..., 0, 1] = cy * sp * sr - sy * cr
+    r[..., 0, 2] = cy * sp * cr + sy * sr
+    r[..., 1, 0] = sy * cp
+    r[..., 1, 1] = sy * sp * sr + cy * cr
+    r[..., 1, 2] = sy * sp * cr - cy * sr
+    r[..., 2, 0] = -sp
+    r[..., 2, 1] = cp * sr
+    r[..., 2, 2] = cp * cr
+    return r
+
+
+def _centred(values: np.ndarray) -> np.ndarray:
+    """Integer offsets of grid values from the value nearest the grid's centre."""
+    values = np.asarray(values, dtype=float)
+    centre = float(np.median(values))
+    home = int(np.argmin(np.abs(values - centre)))
+    return np.arange(len(values)) - home
+
+
+def make_workspace(cube_side_mm: float, grid: int, orientations_deg: list[float]) -> Workspace:
+    """Grid of grid³ positions in a cube × (roll, pitch) pairs from ``orientations_deg``."""
+    lin = np.linspace(-cube_side_mm / 2, cube_side_mm / 2, grid) if grid > 1 else np.zeros(1)
+    ang = np.asarray(orientations_deg, dtype=float)
+    axes = [lin, lin, lin, ang, ang]
+    mesh = np.meshgrid(*axes, indexing="ij")
+    idx = np.meshgrid(*[_centred(a) for a in axes], indexing="ij")
+    flat = [m.ravel() for m in mesh]
+    c = np.stack([i.ravel() for i in idx], axis=1)  # (P, 5) centred integer coordinates
+    offsets = np.stack(flat[:3], axis=1)
+    rotations = rotation_rp(np.radians(flat[3]), np.radians(flat[4]))
+    ring = np.max(np.abs(c), axis=1)
+    # parent: one step toward the home pose along every coordinate on the ring's edge
+    step = np.sign(c) * (np.abs(c) == ring[:, None])
+    parent_c = c - step
+    key = {tuple(row): j for j, row in enumerate(c)}
+    parent = np.array([key[tuple(row)] for row in parent_c], dtype=np.int64)
+    rings = tuple(np.flatnonzero(ring == r) for r in range(int(ring.max()) + 1))
+    labels = np.array([f"pose{j}" for j in range(len(c))], dtype=object)
+    return Workspace(offsets, rotations, parent, rings, labels)
+
+
+@dataclass
+class LegGeometry:
+    """Per-design leg geometry, arrays (n, 6, 3) unless noted."""
+
+    pivot: np.ndarray  # A_i
+    axis: np.ndarray  # e_i
+    u_hat: np.ndarray  # crank plane basis û = e×z / |e×z|
+    w_hat: np.ndarray  # ŵ = e×û
+    platform_joint: np.ndarray  # p_i in the platform frame
+
+
+def leg_geometry(designs: np.ndarray) -> LegGeometry:
+    zc, li, ls, rb, rp, hh, alpha, beta, psi, lc = designs.T
+    n = designs.shape[0]
+    theta = np.radians(np.repeat(PAIR_ANGLES_DEG, 2))  # (6,)
+    j = np.tile(SIDES, 3)  # (6,)
+    r = np.stack([np.cos(theta), np.sin(theta), np.zeros(6)], axis=1)  # (6, 3)
+    t = np.stack([-np.sin(theta), np.cos(theta), np.zeros(6)], axis=1)
+    zhat = np.array([0.0, 0.0, 1.0])
+    a = np.radians(alpha)[:, None] * j  # (n, 6)
+    b = np.radians(beta)[:, None] * j
+    pivot = rb[:, None, None] * r + (j * hh[:, None] / 2)[..., None] * t
+    n1 = np.cos(a)[..., None] * t - np.sin(a)[..., None] * r
+    e = np.cos(b)[..., None] * n1 - np.sin(b)[..., None] * zhat
+    e /= np.linalg.norm(e, axis=-1, keepdims=True)
+    u_hat = np.cross(e, zhat)
+    u_hat /= np.linalg.norm(u_hat, axis=-1, keepdims=True)
+    w_hat = np.cross(e, u_hat)
+    g = theta + j * np.radians(60.0 - psi)[:, None]  # (n, 6)
+    pj = np.stack([rp[:, None] * np.cos(g), rp[:, None] * np.sin(g), np.zeros((n, 6))], axis=-1)
+    return LegGeometry(pivot, e, u_hat, w_hat, pj)
+
+
+class HuntPlatform(Mechanism):
+    name = "hunt"
+    description = "6-DoF Hunt platform (6-RSS): dexterity (GDI) over a workspace cube"
+    parameters = (
+        Parameter("zc", "mm", "height of the workspace centre above the base"),
+        Parameter("LI", "mm", "crank (lower leg) length"),
+        Parameter("LS", "mm", "rod (upper leg) length"),
+        Parameter("RB", "mm", "base radius of the actuator pairs"),
+        Parameter("RP", "mm", "platform radius of the spherical joints"),
+        Parameter("H", "mm", "gauge between the two actuators of a pair"),
+        Parameter("alpha", "deg", "actuator axis angle about the vertical"),
+        Parameter("beta", "deg", "actuator axis angle about the horizontal"),
+        Parameter("psi", "deg", "angular offset of the platform joints"),
+        Parameter("LC", "1/mm", "inverse characteristic length normalising J"),
+    )
+    objectives = {
+        "gdi": Objective("gdi", "max", "%", "Global Dexterity Index: mean of 1/κ over the workspace (eq. 26)"),
+    }
+    thresholds = (
+        Threshold(
+            "det",
+            "-",
+            1e-3,
+            "normalised |det J_v|: product over the legs of |cos| of the rod–crank transmission angle",
+        ),
+    )
+    default_options = {
+        "cube_side_mm": 60.0,
+        "grid": 5,
+        "orientations_deg": [-15.0, 0.0, 15.0],
+        "solver": "newton",
+        "chunk_designs": 64,
+    }
+
+    def __init__(self, objective: str, settings: AssemblySettings, options: dict[str, Any] | None = None):
+        merged = {**self.default_options, **(options or {})}
+        super().__init__(objective, settings, merged)
+        unknown = set(self.options) - set(self.default_options)
+        if unknown:
+            raise ValueError(f"unknown option(s) {sorted(unknown)}; allowed: {sorted(self.default_options)}")
+        if self.options["solver"] not in ("newton", "closed_form"):
+            raise ValueError("solver must be 'newton' or 'closed_form'")
+        if int(self.options["grid"]) < 1 or float(self.options["cube_side_mm"]) < 0:
+            raise ValueError("grid must be ≥ 1 and cube_side_mm ≥ 0")
+        if not self.options["orientations_deg"]:
+            raise ValueError("orientations_deg must list at least one angle")
+        self.workspace = make_workspace(
+            float(self.options["cube_side_mm"]), int(self.options["grid"]), list(self.options["orientations_deg"])
+        )
+
+    # -- kinematics -----------------------------------------------------------------
+    def platform_points(self, designs: np.ndarray, geom: LegGeometry, poses: np.ndarray | None = None):
+        """World positions P_i (n, P, 6, 3) and platform vectors r_i = R p_i."""
+        ws = self.workspace
+        sel = slice(None) if poses is None else poses
+        centre = ws.offsets[sel][None, :, :] + np.stack(
+            [np.zeros_like(designs[:, 0]), np.zeros_like(designs[:, 0]), designs[:, 0]], axis=1
+        )[:, None, :]
+        rvec = np.einsum("pab,nib->npia", ws.rotations[sel], geom.platform_joint)
+        return centre[:, :, None, :] + rvec, rvec
+
+    @staticmethod
+    def closed_form(designs: np.ndarray, geom: LegGeometry, points: np.ndarray):
+        """Knee-out crank angles φ (n, P, 6) and whether each leg can close."""
+        li = designs[:, 1][:, None, None]
+        ls = designs[:, 2][:, None, None]
+        d = points - geom.pivot[:, None]
+        du = np.einsum("npia,nia->npi", d, geom.u_hat)
+        dw = np.einsum("npia,nia->npi", d, geom.w_hat)
+        k = (np.einsum("npia,npia->npi", d, d) + li**2 - ls**2) / (2 * li)
+        rho = np.hypot(du, dw)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = k / rho
+        closable = np.abs(ratio) <= 1.0
+        phi = np.arctan2(dw, du) + np.arccos(np.clip(ratio, -1.0, 1.0))
+        return phi, closable
+
+    @staticmethod
+    def crank_tip(designs: np.ndarray, geom: LegGeometry, phi: np.ndarray) -> np.ndarray:
+        li = designs[:, 1][:, None, None, None]
+        c = li * (np.cos(phi)[..., None] * geom.u_hat[:, None] + np.sin(phi)[..., None] * geom.w_hat[:, None])
+        return geom.pivot[:, None] + c
+
+    def closure_residual(self, designs: np.ndarray, geom: LegGeometry, points: np.ndarray):
+        """h_i(φ) = (|P_i − C_i(φ_i)|² − LS²)/LS² and its diagonal J_v, for the NR solver."""
+        ls2 = (designs[:, 2] ** 2)[:, None, None]
+
+        def residual(phi: np.ndarray):
+            tip = self.crank_tip(designs, geom, phi)
+            s = points - tip
+            c = tip - geom.pivot[:, None]
+            dc = np.cross(geom.axis[:, None], c)  # ∂C/∂φ = e × c
+            h = (np.einsum("npia,npia->npi", s, s) - ls2) / ls2
+            jv = -2.0 * np.einsum("npia,npia->npi", s, dc) / ls2
+            return h, jv
+
+        return residual
+
+    def solve_closure(self, designs: np.ndarray, geom: LegGeometry):
+        """Crank angles at every pose: (phi (n,P,6), converged (n,P), iterations (n,P))."""
+        ws = self.workspace
+        points, _ = self.platform_points(designs, geom)
+        phi_cf, closable = self.closed_form(designs, geom, points)
+        if self.options["solver"] == "closed_form":
+            return phi_cf, closable.all(axis=-1), np.zeros(phi_cf.shape[:2], dtype=np.int64)
+        n, p = phi_cf.shape[:2]
+        phi = np.zeros_like(phi_cf)
+        converged = np.zeros((n, p), dtype=bool)
+        iterations = np.zeros((n, p), dtype=np.int64)
+        for r, ring in enumerate(ws.rings):
+            if r == 0:
+                # the home configuration: the well-known closed configuration the
+                # continuation starts from (branch chosen by the knee-out closed form)
+                guess = phi_cf[:, ring]
+            else:
+                guess = phi[:, ws.parent[ring]]
+            sub = points[:, ring]
+            res = newton_raphson(
+                self.closure_residual(designs, geom, sub),
+                guess,
+                iter_max=self.settings.iter_max,
+                tol=self.settings.nr_tol,
+                diagonal=True,
+            )
+            phi[:, ring] = res.v
+            converged[:, ring] = res.converged
+            iterations[:, ring] = res.iterations
+        return phi, converged, iterations
+
+    def jacobian_terms(self, designs: np.ndarray, geom: LegGeometry, phi: np.ndarray):
+        """s_i, c_i, r_i and the transmission term s_i·(e_i×c_i), all over (n, P, 6)."""
+        points, rvec = self.platform_points(designs, geom)
+        tip = self.crank_tip(designs, geom, phi)
+        s = points - tip
+        c = tip - geom.pivot[:, None]
+        ec = np.cross(geom.axis[:, None], c)
+        trans = np.einsum("npia,npia->npi", s, ec)
+        return s, c, rvec, ec, trans
+
+    @staticmethod
+    def inverse_jacobian(s: np.ndarray, rvec: np.ndarray, trans: np.ndarray) -> np.ndarray:
+        """A_inv (…, 6, 6): φ̇ = A_inv [v; ω], row i = [s_iᵀ, (r_i × s_i)ᵀ] / (s_i·(e_i×c_i))."""
+        rows = np.concatenate([s, np.cross(rvec, s)], axis=-1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return rows / trans[..., None]
+
+    @staticmethod
+    def inverse_condition(a_inv: np.ndarray, lc: np.ndarray) -> np.ndarray:
+        """1/κ of A_inv·diag(1/LC,1/LC,1/LC,1,1,1) (κ(J) = κ(A_inv), J = A_inv⁻¹)."""
+        lc = np.asarray(lc, dtype=float)
+        inv_lc = (1.0 / lc).reshape(lc.shape + (1,) * (a_inv.ndim - 2 - lc.ndim))
+        scale = np.ones(a_inv.shape[:-2] + (6,))
+        scale[..., :3] = inv_lc[..., None]
+        m = a_inv * scale[..., None, :]
+        sv = np.linalg.svd(m, compute_uv=False)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv_kappa = sv[..., -1] / sv[..., 0]
+        return np.where(np.isfinite(inv_kappa), inv_kappa, 0.0)
+
+    # -- evaluation -----------------------------------------------------------------
+    def evaluate(self, designs: np.ndarray) -> MechanismResult:
+        designs = np.atleast_2d(np.asarray(designs, dtype=float))
+        n = designs.shape[0]
+        out = MechanismResult.empty(n)
+        chunk = max(1, int(self.options["chunk_designs"]))
+        for start in range(0, n, chunk):
+            sl = slice(start, min(n, start + chunk))
+            self._evaluate_chunk(designs[sl], out, sl)
+        return out
+
+    def _evaluate_chunk(self, designs: np.ndarray, out: MechanismResult, sl: slice) -> None:
+        ws = self.workspace
+        n = designs.shape[0]
+        geom = leg_geometry(designs)
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            phi, converged, iterations = self.solve_closure(designs, geom)
+            s, c, rvec, ec, trans = self.jacobian_terms(designs, geom, phi)
+            norm = np.linalg.norm(s, axis=-1) * np.linalg.norm(ec, axis=-1)
+            cosines = np.abs(trans) / norm
+            det_norm = np.prod(np.where(np.isfinite(cosines), cosines, 0.0), axis=-1)  # (n, P)
+        det_ok = converged & (det_norm >= self.eps["det"])
+        tests = [("nr_not_converged", converged), ("det_jv_below_eps", det_ok)]
+        ok_all = converged & det_ok
+        feasible = ok_all.all(axis=1) & np.all(np.isfinite(designs), axis=1)
+        reason = np.full(n, "", dtype=object)
+        for i in np.flatnonzero(~feasible):
+            bad = np.flatnonzero(~ok_all[i])
+            if bad.size == 0:
+                reason[i] = "non_finite_design"
+                continue
+            j = int(bad[0])
+            code = tests[0][0] if not converged[i, j] else tests[1][0]
+            reason[i] = f"{code}@{ws.labels[j]}"
+        assembled = converged.all(axis=1)
+        raw = np.full(n, np.nan)
+        if assembled.any():
+            a_inv = self.inverse_jacobian(s[assembled], rvec[assembled], trans[assembled])
+            inv_kappa = self.inverse_condition(a_inv, designs[assembled, 9])
+            raw[assembled] = 100.0 * inv_kappa.mean(axis=1)  # eq. (26), in %
+        out.feasible[sl] = feasible
+        out.raw_value[sl] = raw
+        out.value[sl] = np.where(feasible, raw, np.nan)
+        out.reason[sl] = reason
+        out.nr_iterations[sl] = iterations.sum(axis=1)
+        out.conditioning[sl] = np.where(converged.all(axis=1), det_norm.min(axis=1), np.nan)

@@ -1,0 +1,8 @@
+"""Optimiser registry: a YAML ``optimizer: {name: …}`` resolves here."""
+
+from __future__ import annotations
+
+from . import simplex  # noqa: F401  (registers)
+from .base import OPTIMIZERS, OptimizerOptions, OptimizerOutcome, Problem, Termination, register
+
+__all__ = ["OPTIMIZERS", "OptimizerOptions", "OptimizerOutcome", "Problem", "Termination", "register"]

@@ -1,0 +1,169 @@
+"""What an optimiser sees, and the registry optimisers are found in.
+
+An optimiser knows only a *Problem*: the bounds, a start point, a batched cost
+function (to minimise) and a termination test. It never sees mechanisms or
+penalties. Every random number it draws comes from the generator it is given.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, ClassVar, Protocol
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict
+
+
+class OptimizerOptions(BaseModel):
+    """Base of each optimiser's own options (unknown keys are refused)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+
+class Termination(BaseModel):
+    """Stopping tests shared by every optimiser; any that is set can end the run."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    max_evaluations: int | None = None
+    max_generations: int | None = None  # iterations of the simplex, generations of GA/ES
+    target: float | None = None  # objective value (in its own sense) that is good enough
+    stall_generations: int | None = None  # stop after this many iterations without improvement
+    stall_tol: float = 0.0  # an improvement smaller than this does not count
+    max_wall_seconds: float | None = None
+
+
+@dataclass
+class IterationRecord:
+    iteration: int
+    evaluations: int
+    best_cost: float
+    wall_s: float
+
+
+class Problem:
+    """A batched cost function with bookkeeping of the best point and the stopping tests.
+
+    ``on_batch(designs, costs_batch)`` and ``on_iteration(record)`` are hooks for
+    the journal; they see every evaluation and every iteration.
+    """
+
+    def __init__(
+        self,
+        cost: Callable[[np.ndarray], np.ndarray],
+        lower: np.ndarray,
+        upper: np.ndarray,
+        x0: np.ndarray,
+        termination: Termination,
+        *,
+        sense: float = 1.0,
+        on_iteration: Callable[[IterationRecord], None] | None = None,
+        clock: Callable[[], float] = time.perf_counter,
+    ):
+        self._cost = cost
+        self.lower = np.asarray(lower, dtype=float)
+        self.upper = np.asarray(upper, dtype=float)
+        self.x0 = np.asarray(x0, dtype=float)
+        self.termination = termination
+        self.sense = sense
+        self.on_iteration = on_iteration
+        self._clock = clock
+        self._t0 = clock()
+        self.n_evaluations = 0
+        self.iteration = 0
+        self.best_x: np.ndarray | None = None
+        self.best_cost = np.inf
+        self.best_evaluation = -1
+        self._stall = 0
+        self._best_at_last_iteration = np.inf
+        self.stop_reason: str | None = None
+
+    @property
+    def dim(self) -> int:
+        return self.lower.size
+
+    @property
+    def span(self) -> np.ndarray:
+        return self.upper - self.lower
+
+    def to_unit(self, x: np.ndarray) -> np.ndarray:
+        return (np.asarray(x, float) - self.lower) / self.span
+
+    def from_unit(self, z: np.ndarray) -> np.ndarray:
+        return self.lower + np.asarray(z, float) * self.span
+
+    def remaining_evaluations(self) -> int | None:
+        if self.termination.max_evaluations is None:
+            return None
+        return max(0, self.termination.max_evaluations - self.n_evaluations)
+
+    def evaluate(self, designs: np.ndarray) -> np.ndarray:
+        """Costs of a batch of designs (rows), in order; updates the best point."""
+        designs = np.atleast_2d(np.asarray(designs, dtype=float))
+        costs = np.asarray(self._cost(designs), dtype=float)
+        costs = np.where(np.isfinite(costs), costs, np.inf)
+        i = int(np.argmin(costs))
+        if costs[i] < self.best_cost:
+            self.best_cost = float(costs[i])
+            self.best_x = designs[i].copy()
+            self.best_evaluation = self.n_evaluations + i
+        self.n_evaluations += designs.shape[0]
+        return costs
+
+    def elapsed(self) -> float:
+        return self._clock() - self._t0
+
+    def end_iteration(self) -> bool:
+        """Close one iteration/generation: log it, and say whether to stop."""
+        self.iteration += 1
+        if self.on_iteration is not None:
+            self.on_iteration(IterationRecord(self.iteration, self.n_evaluations, self.best_cost, self.elapsed()))
+        t = self.termination
+        if self.best_cost < self._best_at_last_iteration - t.stall_tol:
+            self._stall = 0
+            self._best_at_last_iteration = self.best_cost
+        else:
+            self._stall += 1
+        if t.max_evaluations is not None and self.n_evaluations >= t.max_evaluations:
+            self.stop_reason = "max_evaluations"
+        elif t.max_generations is not None and self.iteration >= t.max_generations:
+            self.stop_reason = "max_generations"
+        elif t.target is not None and self._target_met():
+            self.stop_reason = "target"
+        elif t.stall_generations is not None and self._stall >= t.stall_generations:
+            self.stop_reason = "stall"
+        elif t.max_wall_seconds is not None and self.elapsed() >= t.max_wall_seconds:
+            self.stop_reason = "max_wall_seconds"
+        return self.stop_reason is not None
+
+    def _target_met(self) -> bool:
+        # best_cost = sense·value; the target is a value: met when cost ≤ sense·target
+        return self.best_cost <= self.sense * float(self.termination.target)
+
+
+@dataclass
+class OptimizerOutcome:
+    stop_reason: str
+    restarts: int = 0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+class Optimizer(Protocol):
+    name: ClassVar[str]
+    Options: ClassVar[type[OptimizerOptions]]
+
+    def __init__(self, options: OptimizerOptions): ...
+
+    def run(self, problem: Problem, rng: np.random.Generator) -> OptimizerOutcome: ...
+
+
+OPTIMIZERS: dict[str, type] = {}
+
+
+def register(cls: type) -> type:
+    """Add an optimiser class under its ``name``; a name may be taken once only."""
+    if cls.name in OPTIMIZERS:
+        raise ValueError(f"optimizer {cls.name!r} is registered twice")
+    OPTIMIZERS[cls.name] = cls
+    return cls

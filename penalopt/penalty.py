@@ -1,0 +1,254 @@
+"""The penalised objective (section 3): finite and well defined everywhere.
+
+Feasible X (inside the bounds, loops closed at every configuration the
+objective needs, conditioning of J_v at or above ε, design constraints met):
+the objective itself. Otherwise the border point B' is found by bisection on
+[G, X] and the objective is extended linearly past it,
+
+    f(X) = f(B') + s·d          (minimised objectives; eq. 24)
+    f(X) = f(B') − s·d          (maximised objectives)
+
+with d the distance from B' to X, so the extended value is always worse than
+the border value. Bounds and the mechanism's own constraints go through the
+same test (footnote 9). The alternative discontinuous extension of section
+3.2 skips the border search when a value no better than any feasible one is
+known.
+
+A whole batch is evaluated at once; the bisections of all infeasible rows of a
+batch advance in lockstep, one batched mechanism call per halving.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from .errors import AssemblyError
+from .mechanisms.base import Mechanism, MechanismResult
+
+
+@dataclass(frozen=True)
+class PenaltySettings:
+    reference: np.ndarray  # G, in the parameters' units
+    slope: float = 100.0
+    extension: Literal["linear", "discontinuous"] = "linear"
+    bound: float | None = None  # discontinuous: a value no better than any feasible design's
+    distance: Literal["scaled", "raw"] = "scaled"
+    bisection_tol: float = 1e-6  # stop when the bracket on [G, X] is this short (in the distance metric)
+    max_bisections: int = 60
+
+
+@dataclass
+class EvaluationBatch:
+    """Records of a batch of evaluations (arrays over the batch)."""
+
+    designs: np.ndarray  # (n, d)
+    value: np.ndarray  # penalised value, in the objective's own sense and unit
+    cost: np.ndarray  # what optimisers minimise: value for "min", −value for "max"
+    raw_value: np.ndarray  # objective at X where the loops close, else NaN
+    feasible: np.ndarray
+    reason: np.ndarray  # "" where feasible
+    border: np.ndarray  # (n, d) B', NaN where feasible or not searched
+    border_value: np.ndarray  # f(B')
+    distance: np.ndarray  # d(B', X); 0 where feasible
+    nr_iterations: np.ndarray
+    model_calls: np.ndarray  # mechanism evaluations spent on this record (1 + bisection steps)
+
+    def __len__(self) -> int:
+        return self.designs.shape[0]
+
+
+class PenalisedObjective:
+    """Wraps a mechanism, its bounds and a penalty into a function of a batch of designs."""
+
+    def __init__(self, mechanism: Mechanism, lower: np.ndarray, upper: np.ndarray, settings: PenaltySettings):
+        self.mechanism = mechanism
+        self.lower = np.asarray(lower, dtype=float)
+        self.upper = np.asarray(upper, dtype=float)
+        self.settings = settings
+        self.sense = 1.0 if mechanism.objective.sense == "min" else -1.0
+        self.reference = np.asarray(settings.reference, dtype=float)
+        self._reference_value: float | None = None
+
+    # -- pieces --------------------------------------------------------------------
+    def metric(self, delta: np.ndarray) -> np.ndarray:
+        """Distance of displacement rows: Euclidean, raw or per bound range."""
+        if self.settings.distance == "scaled":
+            delta = delta / (self.upper - self.lower)
+        return np.linalg.norm(delta, axis=-1)
+
+    def box_exit(self, delta: np.ndarray) -> np.ndarray:
+        """Largest t ≤ 1 with G + t·delta inside the bounds, for each row of delta."""
+        g = self.reference
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t_up = np.where(delta > 0, (self.upper - g) / delta, np.inf)
+            t_low = np.where(delta < 0, (self.lower - g) / delta, np.inf)
+        t = np.minimum(np.min(t_up, axis=1), np.min(t_low, axis=1))
+        return np.clip(t, 0.0, 1.0)
+
+    def bounds_reason(self, designs: np.ndarray) -> np.ndarray:
+        names = self.mechanism.parameter_names
+        reason = np.full(designs.shape[0], "", dtype=object)
+        below = designs < self.lower
+        above = designs > self.upper
+        bad = below | above | ~np.isfinite(designs)
+        for i in np.flatnonzero(bad.any(axis=1)):
+            j = int(np.argmax(bad[i]))
+            reason[i] = f"{'below_lower' if below[i, j] else 'above_upper'}@{names[j]}"
+        return reason
+
+    def assess(self, designs: np.ndarray) -> MechanismResult:
+        """Bounds, then the mechanism, with model faults contained per design."""
+        designs = np.atleast_2d(designs)
+        res = self._safe_evaluate(designs)
+        breason = self.bounds_reason(designs)
+        out_of_bounds = breason != ""
+        res.feasible = res.feasible & ~out_of_bounds
+        res.reason = np.where(out_of_bounds, breason, res.reason)
+        bad_value = res.feasible & ~np.isfinite(res.value)
+        if bad_value.any():
+            res.feasible = res.feasible & ~bad_value
+            res.reason = np.where(bad_value, "non_finite_value", res.reason)
+            res.value = np.where(bad_value, np.nan, res.value)
+        res.value = np.where(res.feasible, res.value, np.nan)
+        return res
+
+    def _safe_evaluate(self, designs: np.ndarray) -> MechanismResult:
+        try:
+            res = self.mechanism.evaluate(designs)
+        except (ArithmeticError, ValueError, np.linalg.LinAlgError):
+            # one bad design must not take its batch down: retry one by one
+            res = MechanismResult.empty(designs.shape[0])
+            for i in range(designs.shape[0]):
+                try:
+                    one = self.mechanism.evaluate(designs[i : i + 1])
+                except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+                    res.reason[i] = f"model_error@{type(exc).__name__}"
+                    continue
+                for name in ("feasible", "value", "raw_value", "reason", "nr_iterations", "conditioning"):
+                    getattr(res, name)[i] = getattr(one, name)[0]
+        res.raw_value = np.where(np.isfinite(res.raw_value), res.raw_value, np.nan)
+        return res
+
+    def reference_value(self) -> float:
+        """f(G); raises AssemblyError naming the failed test if G is not feasible."""
+        if self._reference_value is None:
+            res = self.assess(self.reference[None, :])
+            if not res.feasible[0]:
+                raise AssemblyError(f"the reference point G is not feasible: {describe_reason(res.reason[0])}")
+            self._reference_value = float(res.value[0])
+        return self._reference_value
+
+    # -- the penalised function ----------------------------------------------------
+    def __call__(self, designs: np.ndarray) -> EvaluationBatch:
+        x = np.array(np.atleast_2d(designs), dtype=float)
+        n, dim = x.shape
+        res = self.assess(x)
+        value = res.value.copy()
+        border = np.full((n, dim), np.nan)
+        border_value = np.full(n, np.nan)
+        distance = np.zeros(n)
+        calls = np.ones(n, dtype=np.int64)
+        bad = np.flatnonzero(~res.feasible)
+        if bad.size:
+            g = self.reference
+            f_g = self.reference_value()
+            s = self.settings.slope
+            finite_x = np.where(np.isfinite(x[bad]), x[bad], g)  # a NaN coordinate is measured as if at G
+            if self.settings.extension == "discontinuous":
+                worst = self.settings.bound
+                d = self.metric(finite_x - g)
+                value[bad] = worst + self.sense * s * d
+                distance[bad] = d
+            else:
+                t, fb, steps = self._bisect(finite_x, f_g)
+                delta = finite_x - g
+                border[bad] = np.clip(g + t[:, None] * delta, self.lower, self.upper)
+                border_value[bad] = fb
+                d = (1.0 - t) * self.metric(delta)
+                distance[bad] = d
+                value[bad] = fb + self.sense * s * d
+                calls[bad] += steps
+        return EvaluationBatch(
+            designs=x,
+            value=value,
+            cost=self.sense * value,
+            raw_value=res.raw_value,
+            feasible=res.feasible,
+            reason=res.reason,
+            border=border,
+            border_value=border_value,
+            distance=distance,
+            nr_iterations=res.nr_iterations,
+            model_calls=calls,
+        )
+
+    def cost(self, designs: np.ndarray) -> np.ndarray:
+        return self(designs).cost
+
+    def _bisect(self, x: np.ndarray, f_g: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Dichotomic search of B' on [G, X] for every row at once (section 3.1).
+
+        The bracket [t_lo, t_hi] has G + t_lo(X − G) feasible and G + t_hi(X − G)
+        not: converged NR with |det J_v| ≥ ε moves t_lo up, anything else moves
+        t_hi down. Returns t_lo, f at t_lo and the number of halvings.
+        """
+        g = self.reference
+        delta = x - g
+        length = self.metric(delta)
+        k = x.shape[0]
+        t_lo, t_hi = np.zeros(k), np.ones(k)
+        f_lo = np.full(k, f_g)
+        steps = np.zeros(k, dtype=np.int64)
+        tol = self.settings.bisection_tol
+        # The bounds are a box, so where [G, X] leaves it is known exactly: try that
+        # point first. If it is feasible it is B' (a bisection would only approach it);
+        # if not, the bracket shrinks to [0, t_box] before halving.
+        t_box = self.box_exit(delta)
+        leaves = np.flatnonzero(t_box < 1.0)
+        if leaves.size:
+            # clipped: round-off must not put the exit point a hair outside the box
+            res = self.assess(np.clip(g + t_box[leaves, None] * delta[leaves], self.lower, self.upper))
+            ok = res.feasible
+            t_lo[leaves] = np.where(ok, t_box[leaves], 0.0)
+            f_lo[leaves] = np.where(ok, res.value, f_g)
+            t_hi[leaves] = t_box[leaves]
+            steps[leaves] += 1
+        for _ in range(self.settings.max_bisections):
+            active = np.flatnonzero((t_hi - t_lo) * length > tol)
+            if active.size == 0:
+                break
+            tm = 0.5 * (t_lo[active] + t_hi[active])
+            res = self.assess(g + tm[:, None] * delta[active])
+            ok = res.feasible
+            t_lo[active] = np.where(ok, tm, t_lo[active])
+            f_lo[active] = np.where(ok, res.value, f_lo[active])
+            t_hi[active] = np.where(ok, t_hi[active], tm)
+            steps[active] += 1
+        return t_lo, f_lo, steps
+
+
+REASON_TEXT = {
+    "below_lower": "parameter {where} is below its lower bound",
+    "above_upper": "parameter {where} is above its upper bound",
+    "nr_not_converged": "Newton–Raphson did not converge within iter_max at {where}",
+    "det_jv_below_eps": "the conditioning of J_v is below ε at {where}",
+    "ju_below_eps": "J_u is below its ε (the arm would pull the ball) at {where}",
+    "ball_stalls": "the ball stops before the end of the stroke at {where}",
+    "non_finite_value": "the model returned a non-finite objective",
+    "invalid_design": "the design is not physical ({where})",
+    "non_finite_design": "the design has non-finite coordinates",
+    "model_error": "the model raised {where}",
+}
+
+
+def reason_code(reason: str) -> str:
+    return reason.split("@", 1)[0]
+
+
+def describe_reason(reason: str) -> str:
+    code, _, where = reason.partition("@")
+    template = REASON_TEXT.get(code)
+    return template.format(where=where) if template else reason

@@ -1,0 +1,213 @@
+"""A resolved study and run_study(): config → mechanism → penalty → optimiser → files."""
+
+from __future__ import annotations
+
+import platform
+import sys
+import time
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import yaml
+
+from . import __version__
+from .config import StudySpec, split_optimizer
+from .errors import AssemblyError, ConfigError
+from .mechanisms import MECHANISMS, AssemblySettings, Mechanism
+from .optimizers import OPTIMIZERS, Problem, Termination
+from .optimizers.base import IterationRecord, OptimizerOptions
+from .penalty import PenalisedObjective, PenaltySettings, describe_reason
+from .results import SUMMARY, STUDY_COPY, Journal, atomic_write_json, atomic_write_text, claim_run_folder, jsonable
+
+
+@dataclass
+class Study:
+    spec: StudySpec
+    file: str
+    mechanism: Mechanism
+    objective: PenalisedObjective
+    lower: np.ndarray
+    upper: np.ndarray
+    x0: np.ndarray
+    optimizer_options: OptimizerOptions
+    termination: Termination
+
+    @property
+    def names(self) -> list[str]:
+        return self.mechanism.parameter_names
+
+    def design_vector(self, design: dict[str, float]) -> np.ndarray:
+        return np.array([float(design[n]) for n in self.names])
+
+    def default_run_folder(self) -> Path:
+        return Path(self.spec.output) / self.spec.name / f"{self.spec.optimizer['name']}-seed{self.spec.seed}"
+
+
+@dataclass
+class StudyResult:
+    folder: Path
+    best_design: dict[str, float]
+    best_value: float
+    best_feasible: bool
+    n_evaluations: int
+    stop_reason: str
+    wall_time_s: float
+    status: str
+    summary: dict[str, Any] = field(default_factory=dict)
+
+
+def build_study(spec: StudySpec, *, file: str = "") -> Study:
+    cls = MECHANISMS[spec.mechanism.name]
+    settings = AssemblySettings(iter_max=spec.penalty.iter_max, nr_tol=spec.penalty.nr_tol, eps=dict(spec.penalty.eps))
+    try:
+        mechanism = cls(spec.mechanism.objective, settings, spec.mechanism.options)
+    except (ValueError, TypeError) as exc:
+        raise ConfigError(str(exc), file=file, field="mechanism.options") from None
+    names = mechanism.parameter_names
+    lower = np.array([spec.parameters[n].lower for n in names])
+    upper = np.array([spec.parameters[n].upper for n in names])
+    g = np.array([spec.penalty.G[n] for n in names])
+    x0 = np.array([(spec.start or spec.penalty.G)[n] for n in names])
+    p = spec.penalty
+    penalty = PenaltySettings(reference=g, slope=p.slope, extension=p.extension, bound=p.bound, distance=p.distance,
+                              bisection_tol=p.bisection_tol, max_bisections=p.max_bisections)
+    objective = PenalisedObjective(mechanism, lower, upper, penalty)
+    options, termination = split_optimizer(spec, file=file)
+    return Study(spec, file, mechanism, objective, lower, upper, x0, options, termination)
+
+
+def check_reference(study: Study) -> float:
+    """f(G), or a ConfigError on penalty.G that says which test failed there."""
+    try:
+        return study.objective.reference_value()
+    except AssemblyError as exc:
+        raise ConfigError(f"{exc}; G must be a design that assembles", file=study.file, field="penalty.G") from None
+
+
+def evaluate_design(study: Study, design: dict[str, float]) -> dict[str, Any]:
+    """One design through the penalised objective, as a plain record."""
+    check_reference(study)
+    batch = study.objective(study.design_vector(design)[None, :])
+    names = study.names
+    border = batch.border[0]
+    return jsonable({
+        "design": design,
+        "value": batch.value[0],
+        "raw_value": batch.raw_value[0],
+        "feasible": bool(batch.feasible[0]),
+        "reason": batch.reason[0] or None,
+        "reason_text": describe_reason(batch.reason[0]) if batch.reason[0] else None,
+        "distance": batch.distance[0],
+        "border": dict(zip(names, border.tolist())) if np.isfinite(border).all() else None,
+        "border_value": batch.border_value[0],
+        "nr_iterations": int(batch.nr_iterations[0]),
+        "model_calls": int(batch.model_calls[0]),
+        "objective": {"name": study.mechanism.objective.name, "sense": study.mechanism.objective.sense,
+                      "unit": study.mechanism.objective.unit},
+        "units": study.mechanism.units,
+    })
+
+
+def versions() -> dict[str, str]:
+    out = {"penalopt": __version__, "python": platform.python_version()}
+    for pkg in ("numpy", "scipy", "pandas", "pydantic", "pyyaml", "typer"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            pass
+    return out
+
+
+def resolved_settings(study: Study) -> dict[str, Any]:
+    spec = study.spec.model_dump()
+    spec["mechanism"]["options"] = study.mechanism.resolved_options()
+    spec["penalty"]["eps"] = dict(study.mechanism.eps)
+    spec["optimizer"] = {"name": study.spec.optimizer["name"], **study.optimizer_options.model_dump(),
+                         **study.termination.model_dump()}
+    return spec
+
+
+ProgressFn = Callable[[IterationRecord, float], None]
+
+
+def run_study(study: Study, folder: Path | None = None, *, force: bool = False, progress: ProgressFn | None = None) -> StudyResult:
+    """Run the optimiser on the penalised objective and write the run folder."""
+    f_g = check_reference(study)
+    exact = folder is not None
+    folder = claim_run_folder(Path(folder) if folder is not None else study.default_run_folder(), exact=exact, force=force)
+    settings = resolved_settings(study)
+    atomic_write_text(folder / STUDY_COPY, yaml.safe_dump(jsonable(settings), sort_keys=False, allow_unicode=True))
+    journal = Journal(folder, study.names)
+    sense = 1.0 if study.mechanism.objective.sense == "min" else -1.0
+
+    def cost(designs: np.ndarray) -> np.ndarray:
+        batch = study.objective(designs)
+        journal.write_batch(batch)
+        return batch.cost
+
+    def on_iteration(rec: IterationRecord) -> None:
+        journal.write_iteration(rec.iteration, rec.evaluations, sense * rec.best_cost, rec.wall_s)
+        if progress is not None:
+            progress(rec, sense * rec.best_cost)
+
+    problem = Problem(cost, study.lower, study.upper, study.x0, study.termination, sense=sense, on_iteration=on_iteration)
+    optimizer = OPTIMIZERS[study.spec.optimizer["name"]](study.optimizer_options)
+    rng = np.random.default_rng(study.spec.seed)
+    t0 = time.perf_counter()
+    status, error = "completed", None
+    outcome = None
+    try:
+        outcome = optimizer.run(problem, rng)
+    except KeyboardInterrupt:
+        status = "interrupted"
+    except Exception as exc:  # a bug: keep the journal, say so in the summary, re-raise
+        status, error = "failed", f"{type(exc).__name__}: {exc}"
+        raise
+    finally:
+        wall = time.perf_counter() - t0
+        journal.close()
+        summary = build_summary(study, journal, settings, f_g, status, wall,
+                                outcome.stop_reason if outcome else (problem.stop_reason or status), error,
+                                restarts=outcome.restarts if outcome else None, iterations=problem.iteration)
+        atomic_write_json(folder / SUMMARY, summary)
+    best = journal.best or {}
+    result = StudyResult(folder, best.get("design", {}), best.get("value", float("nan")), bool(best.get("feasible", False)),
+                         journal.n, summary["stop_reason"], wall, status, summary)
+    if status == "interrupted":
+        raise KeyboardInterrupt(result)
+    return result
+
+
+def build_summary(study: Study, journal: Journal, settings: dict[str, Any], f_g: float, status: str, wall: float,
+                  stop_reason: str, error: str | None, *, restarts: int | None, iterations: int) -> dict[str, Any]:
+    obj = study.mechanism.objective
+    units = dict(study.mechanism.units)
+    best = journal.best
+    return {
+        "format": "penalopt.summary/1",
+        "study": study.spec.name,
+        "config_file": study.file,
+        "status": status,
+        "stop_reason": stop_reason,
+        "error": error,
+        "mechanism": study.mechanism.name,
+        "objective": {"name": obj.name, "sense": obj.sense, "unit": obj.unit},
+        "optimizer": study.spec.optimizer["name"],
+        "seed": study.spec.seed,
+        "best": best,
+        "reference": {"design": dict(zip(study.names, study.objective.reference.tolist())), "value": f_g},
+        "units": {**units, obj.name: obj.unit},
+        "n_evaluations": journal.n,
+        "evaluations_to_best": (best["evaluation"] + 1) if best else None,
+        "n_iterations": iterations,
+        "restarts": restarts,
+        "model_calls": journal.model_calls,
+        "outcomes": dict(sorted(journal.outcomes.items())),
+        "wall_time_s": wall,
+        "settings": settings,
+        "versions": versions(),
+        "command": " ".join(sys.argv),
+    }
