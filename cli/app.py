@@ -128,6 +128,23 @@ def evaluate(
     typer.echo(json.dumps(record, indent=2, ensure_ascii=False))
 
 
+def _register_extra_commands() -> None:
+    """Commands kept in their own modules (reporting, sweeps) join the same app."""
+    import importlib
+
+    for module in ("penalopt_cli.report", "penalopt_cli.sweep"):
+        try:
+            mod = importlib.import_module(module)
+        except ModuleNotFoundError as exc:
+            if exc.name != module:
+                raise
+            continue
+        mod.register(app, fail)
+
+
+_register_extra_commands()
+
+
 def main() -> None:
     try:
         app()
