@@ -99,15 +99,19 @@ class PenalisedObjective:
             reason[i] = f"{'below_lower' if below[i, j] else 'above_upper'}@{names[j]}"
         return reason
 
-    def assess(self, designs: np.ndarray) -> MechanismResult:
-        """Bounds, then the mechanism, with model faults contained per design."""
+    def assess(self, designs: np.ndarray, need_value: bool = True) -> MechanismResult:
+        """Bounds, then the mechanism, with model faults contained per design.
+
+        ``need_value=False`` asks only whether each design is feasible (the
+        bisection's question); reasons and values may then be incomplete.
+        """
         designs = np.atleast_2d(designs)
-        res = self._safe_evaluate(designs)
+        res = self._safe_evaluate(designs, need_value)
         breason = self.bounds_reason(designs)
         out_of_bounds = breason != ""
         res.feasible = res.feasible & ~out_of_bounds
         res.reason = np.where(out_of_bounds, breason, res.reason)
-        bad_value = res.feasible & ~np.isfinite(res.value)
+        bad_value = res.feasible & ~np.isfinite(res.value) if need_value else np.zeros(len(designs), bool)
         if bad_value.any():
             res.feasible = res.feasible & ~bad_value
             res.reason = np.where(bad_value, "non_finite_value", res.reason)
@@ -115,15 +119,15 @@ class PenalisedObjective:
         res.value = np.where(res.feasible, res.value, np.nan)
         return res
 
-    def _safe_evaluate(self, designs: np.ndarray) -> MechanismResult:
+    def _safe_evaluate(self, designs: np.ndarray, need_value: bool = True) -> MechanismResult:
         try:
-            res = self.mechanism.evaluate(designs)
+            res = self.mechanism.evaluate(designs, need_value=need_value)
         except (ArithmeticError, ValueError, np.linalg.LinAlgError):
             # one bad design must not take its batch down: retry one by one
             res = MechanismResult.empty(designs.shape[0])
             for i in range(designs.shape[0]):
                 try:
-                    one = self.mechanism.evaluate(designs[i : i + 1])
+                    one = self.mechanism.evaluate(designs[i : i + 1], need_value=need_value)
                 except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
                     res.reason[i] = f"model_error@{type(exc).__name__}"
                     continue
@@ -210,10 +214,9 @@ class PenalisedObjective:
         leaves = np.flatnonzero(t_box < 1.0)
         if leaves.size:
             # clipped: round-off must not put the exit point a hair outside the box
-            res = self.assess(np.clip(g + t_box[leaves, None] * delta[leaves], self.lower, self.upper))
+            res = self.assess(np.clip(g + t_box[leaves, None] * delta[leaves], self.lower, self.upper), need_value=False)
             ok = res.feasible
             t_lo[leaves] = np.where(ok, t_box[leaves], 0.0)
-            f_lo[leaves] = np.where(ok, res.value, f_g)
             t_hi[leaves] = t_box[leaves]
             steps[leaves] += 1
         for _ in range(self.settings.max_bisections):
@@ -221,12 +224,19 @@ class PenalisedObjective:
             if active.size == 0:
                 break
             tm = 0.5 * (t_lo[active] + t_hi[active])
-            res = self.assess(g + tm[:, None] * delta[active])
+            res = self.assess(g + tm[:, None] * delta[active], need_value=False)
             ok = res.feasible
             t_lo[active] = np.where(ok, tm, t_lo[active])
-            f_lo[active] = np.where(ok, res.value, f_lo[active])
             t_hi[active] = np.where(ok, t_hi[active], tm)
             steps[active] += 1
+        # the bisection asked feasibility only; the objective is computed once, at B'
+        moved = np.flatnonzero(t_lo > 0)
+        if moved.size:
+            res = self.assess(np.clip(g + t_lo[moved, None] * delta[moved], self.lower, self.upper))
+            ok = res.feasible
+            f_lo[moved] = np.where(ok, res.value, f_g)
+            t_lo[moved] = np.where(ok, t_lo[moved], 0.0)  # (a model fault at B': fall back on G)
+            steps[moved] += 1
         return t_lo, f_lo, steps
 
 

@@ -143,8 +143,15 @@ def run_study(study: Study, folder: Path | None = None, *, force: bool = False, 
     journal = Journal(folder, study.names)
     sense = 1.0 if study.mechanism.objective.sense == "min" else -1.0
 
+    evaluator = study.objective
+    pool = None
+    if study.spec.workers > 1:
+        from .parallel import PoolEvaluator
+
+        pool = evaluator = PoolEvaluator(study.objective, study.spec.model_dump(), study.file, study.spec.workers)
+
     def cost(designs: np.ndarray) -> np.ndarray:
-        batch = study.objective(designs)
+        batch = evaluator(designs)
         journal.write_batch(batch)
         return batch.cost
 
@@ -168,6 +175,8 @@ def run_study(study: Study, folder: Path | None = None, *, force: bool = False, 
         raise
     finally:
         wall = time.perf_counter() - t0
+        if pool is not None:
+            pool.close()
         journal.close()
         summary = build_summary(study, journal, settings, f_g, status, wall,
                                 outcome.stop_reason if outcome else (problem.stop_reason or status), error,

@@ -99,7 +99,9 @@ class Mechanism:
     def units(self) -> dict[str, str]:
         return {p.name: p.unit for p in self.parameters}
 
-    def evaluate(self, designs: np.ndarray) -> MechanismResult:  # pragma: no cover - abstract
+    def evaluate(self, designs: np.ndarray, need_value: bool = True) -> MechanismResult:  # pragma: no cover
+        """Evaluate a batch. With ``need_value=False`` only feasibility is needed (the
+        bisection's tests), and a mechanism may skip the objective's cost."""
         raise NotImplementedError
 
     def resolved_options(self) -> dict[str, Any]:

@@ -205,7 +205,8 @@ class PlanarEjector(Mechanism):
         cum = np.concatenate([np.zeros((accel.shape[0], 1)), np.cumsum(0.5 * (accel[:, 1:] + accel[:, :-1]) * du, axis=1)], axis=1)
         return 2 * cum
 
-    def evaluate(self, designs: np.ndarray) -> MechanismResult:
+    def evaluate(self, designs: np.ndarray, need_value: bool = True) -> MechanismResult:
+        # the objective costs nothing next to the closure here: computed either way
         designs = np.atleast_2d(np.asarray(designs, dtype=float))
         n = designs.shape[0]
         out = MechanismResult.empty(n)
@@ -240,7 +241,7 @@ class PlanarEjector(Mechanism):
         return out
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _stroke_kernel(x, z, l, stroke, v0, rr2, iter_max, tol):  # pragma: no cover - compiled
     """Compiled continuation + Newton–Raphson along the stroke, one design at a time.
 

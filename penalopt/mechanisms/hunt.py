@@ -39,6 +39,11 @@ class Workspace:
     labels: np.ndarray
 
     @property
+    def order(self) -> np.ndarray:
+        """Pose indices ring by ring: every pose comes after its parent."""
+        return np.concatenate(self.rings)
+
+    @property
     def n_poses(self) -> int:
         return len(self.offsets)
 
@@ -156,6 +161,7 @@ class HuntPlatform(Mechanism):
         "grid": 5,
         "orientations_deg": [-15.0, 0.0, 15.0],
         "solver": "newton",
+        "kernel": "compiled",  # "compiled" (fused numba loop) or "numpy" (batched arrays, the reference)
         "chunk_designs": 64,
     }
 
@@ -167,6 +173,8 @@ class HuntPlatform(Mechanism):
             raise ValueError(f"unknown option(s) {sorted(unknown)}; allowed: {sorted(self.default_options)}")
         if self.options["solver"] not in ("newton", "closed_form"):
             raise ValueError("solver must be 'newton' or 'closed_form'")
+        if self.options["kernel"] not in ("compiled", "numpy"):
+            raise ValueError("kernel must be 'compiled' or 'numpy'")
         if int(self.options["grid"]) < 1 or float(self.options["cube_side_mm"]) < 0:
             raise ValueError("grid must be ≥ 1 and cube_side_mm ≥ 0")
         if not self.options["orientations_deg"]:
@@ -285,17 +293,41 @@ class HuntPlatform(Mechanism):
         return np.where(np.isfinite(inv_kappa), inv_kappa, 0.0)
 
     # -- evaluation -----------------------------------------------------------------
-    def evaluate(self, designs: np.ndarray) -> MechanismResult:
+    def evaluate(self, designs: np.ndarray, need_value: bool = True) -> MechanismResult:
         designs = np.atleast_2d(np.asarray(designs, dtype=float))
         n = designs.shape[0]
+        if self.options["kernel"] == "compiled":
+            return self._evaluate_compiled(designs, need_value)
         out = MechanismResult.empty(n)
         chunk = max(1, int(self.options["chunk_designs"]))
         for start in range(0, n, chunk):
             sl = slice(start, min(n, start + chunk))
-            self._evaluate_chunk(designs[sl], out, sl)
+            self._evaluate_chunk(designs[sl], out, sl, need_value)
         return out
 
-    def _evaluate_chunk(self, designs: np.ndarray, out: MechanismResult, sl: slice) -> None:
+    def _evaluate_compiled(self, designs: np.ndarray, need_value: bool) -> MechanismResult:
+        from .hunt_kernel import DET_FAIL, evaluate_designs
+
+        ws = self.workspace
+        feasible, code, pose, iters, det_min, assembled, gdi = evaluate_designs(
+            np.ascontiguousarray(designs), ws.offsets, ws.rotations, ws.order, ws.parent,
+            self.options["solver"] == "newton", int(self.settings.iter_max), float(self.settings.nr_tol),
+            float(self.eps["det"]), bool(need_value))
+        out = MechanismResult.empty(designs.shape[0])
+        out.feasible = feasible
+        for i in np.flatnonzero(~feasible):
+            if pose[i] < 0:
+                out.reason[i] = "non_finite_design"
+            else:
+                name = "det_jv_below_eps" if code[i] == DET_FAIL else "nr_not_converged"
+                out.reason[i] = f"{name}@{ws.labels[pose[i]]}"
+        out.raw_value = np.where(assembled, gdi, np.nan)
+        out.value = np.where(feasible, gdi, np.nan)
+        out.nr_iterations = iters
+        out.conditioning = det_min
+        return out
+
+    def _evaluate_chunk(self, designs: np.ndarray, out: MechanismResult, sl: slice, need_value: bool = True) -> None:
         ws = self.workspace
         n = designs.shape[0]
         geom = leg_geometry(designs)
@@ -320,7 +352,7 @@ class HuntPlatform(Mechanism):
             reason[i] = f"{code}@{ws.labels[j]}"
         assembled = converged.all(axis=1)
         raw = np.full(n, np.nan)
-        if assembled.any():
+        if need_value and assembled.any():
             a_inv = self.inverse_jacobian(s[assembled], rvec[assembled], trans[assembled])
             inv_kappa = self.inverse_condition(a_inv, designs[assembled, 9])
             raw[assembled] = 100.0 * inv_kappa.mean(axis=1)  # eq. (26), in %

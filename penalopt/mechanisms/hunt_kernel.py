@@ -1,0 +1,340 @@
+"""Compiled evaluation of Hunt-platform designs: closure, conditioning and 1/κ per pose.
+
+The same algorithm as the numpy path of hunt.py (Newton–Raphson continued from
+the home pose ring by ring, the knee-out closed form as its seed, the
+normalised |det J_v| test, κ of the normalised inverse Jacobian), fused into one
+loop per design so that no (designs × poses × legs × 3) temporaries are built.
+Designs run in parallel threads (numba prange); each design's arithmetic is
+independent of the others, so results do not depend on the thread count.
+
+κ comes from the eigenvalues of the symmetric 6×6 matrix M Mᵀ (Householder
+tridiagonalisation and implicit QL): κ = sqrt(λ_max/λ_min). Squaring loses digits only where κ is
+huge (above ~1e7), where 1/κ contributes nothing visible to the GDI; tests hold
+the result to the SVD of the numpy path within 1e-9 (absolute, in %).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+# failure codes per design (first failing pose, in pose index order)
+OK, NR_FAIL, DET_FAIL = 0, 1, 2
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _cross(a0, a1, a2, b0, b1, b2):
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _sym_eig_extremes(z, d, e):
+    """(λ_min, λ_max) of a symmetric 6×6 matrix (z is overwritten; d, e are work arrays).
+
+    Householder reduction to tridiagonal form, then the implicit QL iteration,
+    eigenvalues only (the classic tred2/tqli pair): about a thousand flops,
+    several times fewer than Jacobi rotations for the same backward stability.
+    """
+    n = 6
+    for i in range(n - 1, 0, -1):
+        l = i - 1
+        h = 0.0
+        scale = 0.0
+        if l > 0:
+            for k in range(i):
+                scale += abs(z[i, k])
+            if scale == 0.0:
+                e[i] = z[i, l]
+            else:
+                for k in range(i):
+                    z[i, k] /= scale
+                    h += z[i, k] * z[i, k]
+                f = z[i, l]
+                g = -math.sqrt(h) if f >= 0.0 else math.sqrt(h)
+                e[i] = scale * g
+                h -= f * g
+                z[i, l] = f - g
+                f = 0.0
+                for j in range(i):
+                    g = 0.0
+                    for k in range(j + 1):
+                        g += z[j, k] * z[i, k]
+                    for k in range(j + 1, i):
+                        g += z[k, j] * z[i, k]
+                    e[j] = g / h
+                    f += e[j] * z[i, j]
+                hh = f / (h + h)
+                for j in range(i):
+                    f = z[i, j]
+                    g = e[j] - hh * f
+                    e[j] = g
+                    for k in range(j + 1):
+                        z[j, k] -= f * e[k] + g * z[i, k]
+        else:
+            e[i] = z[i, l]
+        d[i] = h
+    e[0] = 0.0
+    for i in range(n):
+        d[i] = z[i, i]
+    # implicit QL on the tridiagonal (d diagonal, e sub-diagonal)
+    for i in range(1, n):
+        e[i - 1] = e[i]
+    e[n - 1] = 0.0
+    for l in range(n):
+        for _iteration in range(60):
+            m = n - 1
+            for mm in range(l, n - 1):
+                dd = abs(d[mm]) + abs(d[mm + 1])
+                if abs(e[mm]) <= 2.220446049250313e-16 * dd:
+                    m = mm
+                    break
+            if m == l:
+                break
+            g = (d[l + 1] - d[l]) / (2.0 * e[l])
+            r = math.hypot(g, 1.0)
+            g = d[m] - d[l] + e[l] / (g + (abs(r) if g >= 0.0 else -abs(r)))
+            s = 1.0
+            c = 1.0
+            p = 0.0
+            underflow = False
+            for i in range(m - 1, l - 1, -1):
+                f = s * e[i]
+                b = c * e[i]
+                r = math.hypot(f, g)
+                e[i + 1] = r
+                if r == 0.0:
+                    d[i + 1] -= p
+                    e[m] = 0.0
+                    underflow = True
+                    break
+                s = f / r
+                c = g / r
+                g = d[i + 1] - p
+                r = (d[i] - g) * s + 2.0 * c * b
+                p = s * r
+                d[i + 1] = g + p
+                g = c * r - b
+            if underflow:
+                continue
+            d[l] -= p
+            e[l] = g
+            e[m] = 0.0
+    lo = d[0]
+    hi = d[0]
+    for i in range(1, n):
+        if d[i] < lo:
+            lo = d[i]
+        if d[i] > hi:
+            hi = d[i]
+    return lo, hi
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _one_design(dz, offsets, rotations, order, parent, use_newton, iter_max, tol, eps_det, need_value,
+                theta, side, phi, conv, det_norm, inv_kappa, iters):
+    """Fill the per-pose arrays for one design; returns the number of poses done.
+
+    Without ``need_value`` only feasibility is asked for (a bisection step): the
+    loop stops at the first pose, in continuation order, that fails.
+    """
+    zc, li, ls, rb, rp, hh = dz[0], dz[1], dz[2], dz[3], dz[4], dz[5]
+    alpha, beta, psi, lc = math.radians(dz[6]), math.radians(dz[7]), math.radians(dz[8]), dz[9]
+    npose = offsets.shape[0]
+    ax = np.empty((6, 3))
+    ux = np.empty((6, 3))
+    wx = np.empty((6, 3))
+    pv = np.empty((6, 3))
+    pj = np.empty((6, 3))
+    for i in range(6):
+        th, j = theta[i], side[i]
+        r0, r1 = math.cos(th), math.sin(th)
+        t0, t1 = -math.sin(th), math.cos(th)
+        pv[i, 0] = rb * r0 + j * hh / 2 * t0
+        pv[i, 1] = rb * r1 + j * hh / 2 * t1
+        pv[i, 2] = 0.0
+        ca, sa = math.cos(j * alpha), math.sin(j * alpha)
+        n0, n1 = ca * t0 - sa * r0, ca * t1 - sa * r1
+        cb, sb = math.cos(j * beta), math.sin(j * beta)
+        e0, e1, e2 = cb * n0, cb * n1, -sb
+        ne = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+        e0, e1, e2 = e0 / ne, e1 / ne, e2 / ne
+        ax[i, 0], ax[i, 1], ax[i, 2] = e0, e1, e2
+        u0, u1, u2 = _cross(e0, e1, e2, 0.0, 0.0, 1.0)
+        nu = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+        u0, u1, u2 = u0 / nu, u1 / nu, u2 / nu
+        ux[i, 0], ux[i, 1], ux[i, 2] = u0, u1, u2
+        w0, w1, w2 = _cross(e0, e1, e2, u0, u1, u2)
+        wx[i, 0], wx[i, 1], wx[i, 2] = w0, w1, w2
+        g = th + j * (math.pi / 3 - psi)
+        pj[i, 0], pj[i, 1], pj[i, 2] = rp * math.cos(g), rp * math.sin(g), 0.0
+    ls2 = ls * ls
+    m = np.empty((6, 6))
+    b = np.empty((6, 6))
+    wd = np.empty(6)
+    we = np.empty(6)
+    sv = np.empty((6, 3))
+    rv = np.empty((6, 3))
+    tr = np.empty(6)
+    for oi in range(npose):
+        q = order[oi]
+        rot = rotations[q]
+        ok_pose = True
+        dprod = 1.0
+        for i in range(6):
+            # platform joint in the world
+            r0 = rot[0, 0] * pj[i, 0] + rot[0, 1] * pj[i, 1] + rot[0, 2] * pj[i, 2]
+            r1 = rot[1, 0] * pj[i, 0] + rot[1, 1] * pj[i, 1] + rot[1, 2] * pj[i, 2]
+            r2 = rot[2, 0] * pj[i, 0] + rot[2, 1] * pj[i, 1] + rot[2, 2] * pj[i, 2]
+            p0 = offsets[q, 0] + r0
+            p1 = offsets[q, 1] + r1
+            p2 = zc + offsets[q, 2] + r2
+            d0, d1, d2 = p0 - pv[i, 0], p1 - pv[i, 1], p2 - pv[i, 2]
+            du = d0 * ux[i, 0] + d1 * ux[i, 1] + d2 * ux[i, 2]
+            dw = d0 * wx[i, 0] + d1 * wx[i, 1] + d2 * wx[i, 2]
+            kk = (d0 * d0 + d1 * d1 + d2 * d2 + li * li - ls2) / (2 * li)
+            rho = math.hypot(du, dw)
+            ratio = kk / rho if rho > 0 else math.inf
+            closable = abs(ratio) <= 1.0
+            rc = min(1.0, max(-1.0, ratio))
+            phi_cf = math.atan2(dw, du) + math.acos(rc)
+            if not use_newton:
+                f = phi_cf
+                ok = closable
+                it = 0
+            else:
+                f = phi_cf if oi == 0 else phi[parent[q], i]
+                it = 0
+                ok = False
+                while True:
+                    cf, sf = math.cos(f), math.sin(f)
+                    c0 = li * (cf * ux[i, 0] + sf * wx[i, 0])
+                    c1 = li * (cf * ux[i, 1] + sf * wx[i, 1])
+                    c2 = li * (cf * ux[i, 2] + sf * wx[i, 2])
+                    s0, s1, s2 = d0 - c0, d1 - c1, d2 - c2
+                    h = (s0 * s0 + s1 * s1 + s2 * s2 - ls2) / ls2
+                    if not math.isfinite(h):
+                        break
+                    if abs(h) <= tol:
+                        ok = it < iter_max
+                        break
+                    if it >= iter_max:
+                        break
+                    ec0, ec1, ec2 = _cross(ax[i, 0], ax[i, 1], ax[i, 2], c0, c1, c2)
+                    jv = -2.0 * (s0 * ec0 + s1 * ec1 + s2 * ec2) / ls2
+                    step = h / jv
+                    if not math.isfinite(step):
+                        break
+                    f = f - step
+                    it += 1
+            phi[q, i] = f
+            # the six legs form one NR system with a diagonal J_v: its iteration
+            # count is that of the slowest leg
+            if it > iters[q]:
+                iters[q] = it
+            if not ok:
+                ok_pose = False
+            # transmission term and the normalised determinant (product of |cos|)
+            cf, sf = math.cos(f), math.sin(f)
+            c0 = li * (cf * ux[i, 0] + sf * wx[i, 0])
+            c1 = li * (cf * ux[i, 1] + sf * wx[i, 1])
+            c2 = li * (cf * ux[i, 2] + sf * wx[i, 2])
+            s0, s1, s2 = d0 - c0, d1 - c1, d2 - c2
+            ec0, ec1, ec2 = _cross(ax[i, 0], ax[i, 1], ax[i, 2], c0, c1, c2)
+            t = s0 * ec0 + s1 * ec1 + s2 * ec2
+            nrm = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2) * math.sqrt(ec0 * ec0 + ec1 * ec1 + ec2 * ec2)
+            cosv = abs(t) / nrm if nrm > 0 else 0.0
+            if not math.isfinite(cosv):
+                cosv = 0.0
+            dprod *= cosv
+            sv[i, 0], sv[i, 1], sv[i, 2] = s0, s1, s2
+            rv[i, 0], rv[i, 1], rv[i, 2] = r0, r1, r2
+            tr[i] = t
+        conv[q] = ok_pose
+        det_norm[q] = dprod
+        if not need_value and not (ok_pose and dprod >= eps_det):
+            return oi + 1
+        if need_value:
+            # row i of A_inv·diag(1/LC ×3, 1 ×3): [s_i/LC, r_i × s_i] / (s_i·(e_i×c_i))
+            for i in range(6):
+                ti = tr[i]
+                m[i, 0] = sv[i, 0] / (ti * lc)
+                m[i, 1] = sv[i, 1] / (ti * lc)
+                m[i, 2] = sv[i, 2] / (ti * lc)
+                x0, x1, x2 = _cross(rv[i, 0], rv[i, 1], rv[i, 2], sv[i, 0], sv[i, 1], sv[i, 2])
+                m[i, 3] = x0 / ti
+                m[i, 4] = x1 / ti
+                m[i, 5] = x2 / ti
+            for a in range(6):
+                for c in range(a, 6):
+                    acc = 0.0
+                    for k in range(6):
+                        acc += m[a, k] * m[c, k]
+                    b[a, c] = acc
+                    b[c, a] = acc
+            lo, hi = _sym_eig_extremes(b, wd, we)
+            v = math.sqrt(lo / hi) if (hi > 0 and lo > 0 and math.isfinite(hi)) else 0.0
+            inv_kappa[q] = v if math.isfinite(v) else 0.0
+    return npose
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
+def evaluate_designs(designs, offsets, rotations, order, parent, use_newton, iter_max, tol, eps_det, need_value):
+    """Per design: (feasible, fail_code, fail_pose, nr_iterations, min det_norm, assembled, gdi %)."""
+    n = designs.shape[0]
+    npose = offsets.shape[0]
+    feasible = np.zeros(n, dtype=np.bool_)
+    assembled = np.zeros(n, dtype=np.bool_)
+    code = np.zeros(n, dtype=np.int64)
+    fail_pose = np.full(n, -1, dtype=np.int64)
+    total_iter = np.zeros(n, dtype=np.int64)
+    det_min = np.full(n, np.nan)
+    gdi = np.full(n, np.nan)
+    theta = np.empty(6)
+    side = np.empty(6)
+    for k in range(3):
+        for jj in range(2):
+            theta[2 * k + jj] = math.radians(120.0 * k)
+            side[2 * k + jj] = 1.0 if jj == 0 else -1.0
+    for d in prange(n):
+        phi = np.empty((npose, 6))
+        conv = np.zeros(npose, dtype=np.bool_)
+        det_norm = np.zeros(npose)
+        inv_kappa = np.zeros(npose)
+        iters = np.zeros(npose, dtype=np.int64)
+        done = _one_design(designs[d], offsets, rotations, order, parent, use_newton, iter_max, tol, eps_det,
+                           need_value, theta, side, phi, conv, det_norm, inv_kappa, iters)
+        if done < npose:
+            # stopped early at a failing pose: infeasible, nothing more is needed
+            q = order[done - 1]
+            fail_pose[d] = q
+            code[d] = NR_FAIL if not conv[q] else DET_FAIL
+            continue
+        ok_all = True
+        all_conv = True
+        dmin = np.inf
+        for q in range(npose):
+            total_iter[d] += iters[q]
+            if not conv[q]:
+                all_conv = False
+            if det_norm[q] < dmin:
+                dmin = det_norm[q]
+            if ok_all and not (conv[q] and det_norm[q] >= eps_det):
+                ok_all = False
+                fail_pose[d] = q
+                code[d] = NR_FAIL if not conv[q] else DET_FAIL
+        finite = True
+        for k in range(10):
+            if not math.isfinite(designs[d, k]):
+                finite = False
+        feasible[d] = ok_all and finite
+        assembled[d] = all_conv
+        if all_conv:
+            det_min[d] = dmin
+            if need_value:
+                acc = 0.0
+                for q in range(npose):
+                    acc += inv_kappa[q]
+                gdi[d] = 100.0 * acc / npose
+    return feasible, code, fail_pose, total_iter, det_min, assembled, gdi
