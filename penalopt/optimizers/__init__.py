@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from . import simplex  # noqa: F401  (registers)
+from . import genetic, evolution  # noqa: F401  (register)
 from .base import OPTIMIZERS, OptimizerOptions, OptimizerOutcome, Problem, Termination, register
 
 __all__ = ["OPTIMIZERS", "OptimizerOptions", "OptimizerOutcome", "Problem", "Termination", "register"]
