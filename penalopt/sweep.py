@@ -1,0 +1,229 @@
+"""Sweeps: one base study, axes to vary, one run folder per point, an index of them all.
+
+A sweep file::
+
+    name: hunt-optimizers
+    base: hunt.yaml              # relative to the sweep file
+    output: results/sweeps       # the sweep folder is OUTPUT/NAME
+    executor: local              # local (process pool) | dask
+    workers: 2                   # local processes, or LocalCluster workers
+    scheduler: null              # dask: address of a running scheduler; null starts a LocalCluster
+    set: {optimizer.max_evaluations: 2000}   # applied to every point
+    axes:                        # the cartesian product of these lists
+      optimizer.name: [simplex, ga, es]
+      seed: [1, 2, 3]
+
+Every point is validated (as the study it becomes) before anything runs. A
+point whose folder holds a completed summary.json is skipped on a rerun; the
+index (index.csv) is rewritten atomically after each finished point.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import re
+import shutil
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Literal
+
+import pandas as pd
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from .config import _pydantic_error, load_yaml
+from .errors import ConfigError
+from .results import SUMMARY, atomic_write_text, check_writable
+
+
+class SweepSpec(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    name: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+    base: str
+    output: str = "results/sweeps"
+    executor: Literal["local", "dask"] = "local"
+    workers: int = Field(1, ge=1, le=1024)
+    scheduler: str | None = None
+    set: dict[str, Any] = Field(default_factory=dict)
+    axes: dict[str, list[Any]] = Field(min_length=1)
+
+
+@dataclass
+class SweepPoint:
+    key: str  # folder name, from the axis values
+    values: dict[str, Any]
+    overrides: list[str]
+    folder: Path
+
+
+@dataclass
+class Sweep:
+    spec: SweepSpec
+    file: Path
+    base: Path
+    folder: Path
+    points: list[SweepPoint]
+
+
+def _slug(values: dict[str, Any]) -> str:
+    parts = []
+    for path, value in values.items():
+        leaf = path.split(".")[-1] if path.split(".")[-1] != "name" else path.replace(".", "-")
+        parts.append(f"{leaf}-{value}")
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", "_".join(parts))
+
+
+def _yaml_value(v: Any) -> str:
+    return json.dumps(v)  # JSON is YAML: the override parser reads it back exactly
+
+
+def load_sweep(path: str | Path) -> Sweep:
+    from .config import load_study
+    from .study import build_study, check_reference
+
+    path = Path(path)
+    data = load_yaml(path)
+    try:
+        spec = SweepSpec.model_validate(data)
+    except ValidationError as exc:
+        raise _pydantic_error(exc, str(path), allowed={"": list(SweepSpec.model_fields)}) from None
+    base = (path.parent / spec.base).resolve() if not Path(spec.base).is_absolute() else Path(spec.base)
+    if not base.is_file():
+        raise ConfigError(f"base study {spec.base!r} not found (looked for {base})", file=str(path), field="base")
+    for axis, values in spec.axes.items():
+        if not values:
+            raise ConfigError("an axis needs at least one value", file=str(path), field=f"axes.{axis}")
+    folder = Path(spec.output) / spec.name
+    common = [f"{k}={_yaml_value(v)}" for k, v in spec.set.items()]
+    points: list[SweepPoint] = []
+    seen: set[str] = set()
+    for combo in itertools.product(*spec.axes.values()):
+        values = dict(zip(spec.axes, combo))
+        overrides = common + [f"{k}={_yaml_value(v)}" for k, v in values.items()]
+        key = _slug(values)
+        if key in seen:
+            raise ConfigError(f"two points share the folder name {key!r}: make the axis values distinct", file=str(path), field="axes")
+        seen.add(key)
+        # every point is checked as the study it becomes: an axis naming no field of the
+        # study fails here (the schema refuses unknown keys), before anything runs
+        try:
+            study = build_study(load_study(base, overrides), file=str(base))
+            check_reference(study)
+        except ConfigError as exc:
+            raise ConfigError(f"point {key}: {exc}", file=str(path), field="axes") from None
+        points.append(SweepPoint(key, values, overrides, folder / key))
+    check_writable(folder)
+    return Sweep(spec, path, base, folder, points)
+
+
+def point_complete(point: SweepPoint) -> bool:
+    try:
+        summary = json.loads((point.folder / SUMMARY).read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError):
+        return False
+    return summary.get("status") == "completed"
+
+
+def run_point(base: str, overrides: list[str], folder: str) -> dict[str, Any]:
+    """Run one point as a study (in whatever process or cluster worker runs it)."""
+    import os
+
+    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+    from .config import load_study
+    from .study import build_study, run_study
+
+    study = build_study(load_study(base, overrides), file=base)
+    result = run_study(study, Path(folder), force=True)
+    return result.summary
+
+
+def _index_row(point: SweepPoint, summary: dict[str, Any] | None) -> dict[str, Any]:
+    row: dict[str, Any] = {"point": point.key, **point.values, "folder": str(point.folder)}
+    if summary is None:
+        row.update(status="pending")
+        return row
+    best = summary.get("best") or {}
+    row.update(status=summary.get("status"), best_value=best.get("value"), best_feasible=best.get("feasible"),
+               n_evaluations=summary.get("n_evaluations"), evaluations_to_best=summary.get("evaluations_to_best"),
+               wall_time_s=summary.get("wall_time_s"), stop_reason=summary.get("stop_reason"))
+    for name, value in (best.get("design") or {}).items():
+        row[f"best_{name}"] = value
+    return row
+
+
+def write_index(sweep: Sweep, summaries: dict[str, dict[str, Any] | None]) -> Path:
+    rows = [_index_row(p, summaries.get(p.key)) for p in sweep.points]
+    path = sweep.folder / "index.csv"
+    atomic_write_text(path, pd.DataFrame(rows).to_csv(index=False))
+    return path
+
+
+def _read_summary(point: SweepPoint) -> dict[str, Any] | None:
+    try:
+        return json.loads((point.folder / SUMMARY).read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError):
+        return None
+
+
+def run_sweep(sweep: Sweep, *, progress: Callable[[str], None] | None = None) -> tuple[Path, int, int]:
+    """Run every point that is not complete yet. Returns (index path, points run, points skipped)."""
+    say = progress or (lambda _msg: None)
+    sweep.folder.mkdir(parents=True, exist_ok=True)
+    summaries: dict[str, dict[str, Any] | None] = {}
+    todo: list[SweepPoint] = []
+    for p in sweep.points:
+        if point_complete(p):
+            summaries[p.key] = _read_summary(p)
+        else:
+            summaries[p.key] = None
+            if p.folder.exists():
+                shutil.rmtree(p.folder)  # an unfinished point starts over
+            todo.append(p)
+    skipped = len(sweep.points) - len(todo)
+    if skipped:
+        say(f"{skipped} point(s) already complete, skipped")
+    write_index(sweep, summaries)
+    if not todo:
+        return sweep.folder / "index.csv", 0, skipped
+    args = [(str(sweep.base), p.overrides, str(p.folder)) for p in todo]
+    by_folder = {str(p.folder): p for p in todo}
+    if sweep.spec.executor == "local":
+        with ProcessPoolExecutor(max_workers=sweep.spec.workers) as pool:
+            futures = {pool.submit(run_point, *a): a[2] for a in args}
+            for fut in as_completed(futures):
+                p = by_folder[futures[fut]]
+                summaries[p.key] = fut.result()
+                write_index(sweep, summaries)
+                say(f"done {p.key}: {summaries[p.key]['best']['value']:.6g}")
+    else:
+        _run_dask(sweep, args, by_folder, summaries, say)
+    return sweep.folder / "index.csv", len(todo), skipped
+
+
+def _run_dask(sweep: Sweep, args, by_folder, summaries, say) -> None:
+    try:
+        from distributed import Client, LocalCluster, as_completed as dask_completed
+    except ImportError:
+        raise ConfigError("executor: dask needs the dask extra: pip install 'penalopt[dask]'", file=str(sweep.file),
+                          field="executor") from None
+    cluster = None
+    if sweep.spec.scheduler:
+        client = Client(sweep.spec.scheduler)
+    else:
+        cluster = LocalCluster(n_workers=sweep.spec.workers, threads_per_worker=1, processes=True,
+                               host="127.0.0.1", dashboard_address=None)
+        client = Client(cluster)
+    try:
+        futures = [client.submit(run_point, *a, key=f"penalopt-{Path(a[2]).name}", pure=False) for a in args]
+        folder_of = {f.key: a[2] for f, a in zip(futures, args)}
+        for fut in dask_completed(futures):
+            p = by_folder[folder_of[fut.key]]
+            summaries[p.key] = fut.result()
+            write_index(sweep, summaries)
+            say(f"done {p.key}: {summaries[p.key]['best']['value']:.6g}")
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
