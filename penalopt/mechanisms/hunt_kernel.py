@@ -132,21 +132,10 @@ def _sym_eig_extremes(z, d, e):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _one_design(dz, offsets, rotations, order, parent, use_newton, iter_max, tol, eps_det, need_value,
-                theta, side, phi, conv, det_norm, inv_kappa, iters):
-    """Fill the per-pose arrays for one design; returns the number of poses done.
-
-    Without ``need_value`` only feasibility is asked for (a bisection step): the
-    loop stops at the first pose, in continuation order, that fails.
-    """
-    zc, li, ls, rb, rp, hh = dz[0], dz[1], dz[2], dz[3], dz[4], dz[5]
-    alpha, beta, psi, lc = math.radians(dz[6]), math.radians(dz[7]), math.radians(dz[8]), dz[9]
-    npose = offsets.shape[0]
-    ax = np.empty((6, 3))
-    ux = np.empty((6, 3))
-    wx = np.empty((6, 3))
-    pv = np.empty((6, 3))
-    pj = np.empty((6, 3))
+def _geometry(dz, theta, side, ax, ux, wx, pv, pj):
+    """Leg geometry of one design: actuator axes e, crank-plane basis û, ŵ, pivots A, joints p."""
+    rb, rp, hh = dz[3], dz[4], dz[5]
+    alpha, beta, psi = math.radians(dz[6]), math.radians(dz[7]), math.radians(dz[8])
     for i in range(6):
         th, j = theta[i], side[i]
         r0, r1 = math.cos(th), math.sin(th)
@@ -169,7 +158,112 @@ def _one_design(dz, offsets, rotations, order, parent, use_newton, iter_max, tol
         wx[i, 0], wx[i, 1], wx[i, 2] = w0, w1, w2
         g = th + j * (math.pi / 3 - psi)
         pj[i, 0], pj[i, 1], pj[i, 2] = rp * math.cos(g), rp * math.sin(g), 0.0
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _pose(q, home, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, phi, use_newton, iter_max, tol,
+          need_value, conv, det_norm, inv_kappa, iters, m, b, wd, we, sv, rv, tr):
+    """Close the six legs at pose q (NR from the parent's solution, or the closed form at home),
+    then the normalised det J_v and, if asked, 1/κ there. Writes phi[q] and the pose arrays."""
+    zc, li, ls, lc = dz[0], dz[1], dz[2], dz[9]
     ls2 = ls * ls
+    rot = rotations[q]
+    ok_pose = True
+    dprod = 1.0
+    worst = 0
+    for i in range(6):
+        r0 = rot[0, 0] * pj[i, 0] + rot[0, 1] * pj[i, 1] + rot[0, 2] * pj[i, 2]
+        r1 = rot[1, 0] * pj[i, 0] + rot[1, 1] * pj[i, 1] + rot[1, 2] * pj[i, 2]
+        r2 = rot[2, 0] * pj[i, 0] + rot[2, 1] * pj[i, 1] + rot[2, 2] * pj[i, 2]
+        d0 = offsets[q, 0] + r0 - pv[i, 0]
+        d1 = offsets[q, 1] + r1 - pv[i, 1]
+        d2 = zc + offsets[q, 2] + r2 - pv[i, 2]
+        du = d0 * ux[i, 0] + d1 * ux[i, 1] + d2 * ux[i, 2]
+        dw = d0 * wx[i, 0] + d1 * wx[i, 1] + d2 * wx[i, 2]
+        kk = (d0 * d0 + d1 * d1 + d2 * d2 + li * li - ls2) / (2 * li)
+        rho = math.hypot(du, dw)
+        ratio = kk / rho if rho > 0 else math.inf
+        closable = abs(ratio) <= 1.0
+        phi_cf = math.atan2(dw, du) + math.acos(min(1.0, max(-1.0, ratio)))
+        if not use_newton:
+            f = phi_cf
+            ok = closable
+            it = 0
+        else:
+            f = phi_cf if home else phi[parent[q], i]
+            it = 0
+            ok = False
+            while True:  # eq. (11) on one leg: J_v is diagonal
+                cf, sf = math.cos(f), math.sin(f)
+                c0 = li * (cf * ux[i, 0] + sf * wx[i, 0])
+                c1 = li * (cf * ux[i, 1] + sf * wx[i, 1])
+                c2 = li * (cf * ux[i, 2] + sf * wx[i, 2])
+                s0, s1, s2 = d0 - c0, d1 - c1, d2 - c2
+                h = (s0 * s0 + s1 * s1 + s2 * s2 - ls2) / ls2
+                if not math.isfinite(h):
+                    break
+                if abs(h) <= tol:
+                    ok = it < iter_max
+                    break
+                if it >= iter_max:
+                    break
+                ec0, ec1, ec2 = _cross(ax[i, 0], ax[i, 1], ax[i, 2], c0, c1, c2)
+                step = h / (-2.0 * (s0 * ec0 + s1 * ec1 + s2 * ec2) / ls2)
+                if not math.isfinite(step):
+                    break
+                f = f - step
+                it += 1
+        phi[q, i] = f
+        # the six legs form one NR system with a diagonal J_v: its count is the slowest leg's
+        if it > worst:
+            worst = it
+        if not ok:
+            ok_pose = False
+        cf, sf = math.cos(f), math.sin(f)
+        c0 = li * (cf * ux[i, 0] + sf * wx[i, 0])
+        c1 = li * (cf * ux[i, 1] + sf * wx[i, 1])
+        c2 = li * (cf * ux[i, 2] + sf * wx[i, 2])
+        s0, s1, s2 = d0 - c0, d1 - c1, d2 - c2
+        ec0, ec1, ec2 = _cross(ax[i, 0], ax[i, 1], ax[i, 2], c0, c1, c2)
+        t = s0 * ec0 + s1 * ec1 + s2 * ec2
+        nrm = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2) * math.sqrt(ec0 * ec0 + ec1 * ec1 + ec2 * ec2)
+        cosv = abs(t) / nrm if nrm > 0 else 0.0
+        if not math.isfinite(cosv):
+            cosv = 0.0
+        dprod *= cosv  # normalised det J_v = ∏ |cos| of the transmission angles
+        sv[i, 0], sv[i, 1], sv[i, 2] = s0, s1, s2
+        rv[i, 0], rv[i, 1], rv[i, 2] = r0, r1, r2
+        tr[i] = t
+    iters[q] = worst
+    conv[q] = ok_pose
+    det_norm[q] = dprod
+    if need_value and ok_pose:
+        # row i of A_inv·diag(1/LC ×3, 1 ×3): [s_i/LC, r_i × s_i] / (s_i·(e_i×c_i))
+        for i in range(6):
+            ti = tr[i]
+            m[i, 0] = sv[i, 0] / (ti * lc)
+            m[i, 1] = sv[i, 1] / (ti * lc)
+            m[i, 2] = sv[i, 2] / (ti * lc)
+            x0, x1, x2 = _cross(rv[i, 0], rv[i, 1], rv[i, 2], sv[i, 0], sv[i, 1], sv[i, 2])
+            m[i, 3] = x0 / ti
+            m[i, 4] = x1 / ti
+            m[i, 5] = x2 / ti
+        for a in range(6):
+            for c in range(a, 6):
+                acc = 0.0
+                for k in range(6):
+                    acc += m[a, k] * m[c, k]
+                b[a, c] = acc
+                b[c, a] = acc
+        lo, hi = _sym_eig_extremes(b, wd, we)
+        v = math.sqrt(lo / hi) if (hi > 0 and lo > 0 and math.isfinite(hi)) else 0.0
+        inv_kappa[q] = v if math.isfinite(v) else 0.0
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _poses(lo, hi, order, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, phi, use_newton, iter_max, tol,
+           eps_det, need_value, conv, det_norm, inv_kappa, iters, stop_early):
+    """Poses order[lo:hi] in sequence, with private work arrays; returns the index where it stopped."""
     m = np.empty((6, 6))
     b = np.empty((6, 6))
     wd = np.empty(6)
@@ -177,111 +271,56 @@ def _one_design(dz, offsets, rotations, order, parent, use_newton, iter_max, tol
     sv = np.empty((6, 3))
     rv = np.empty((6, 3))
     tr = np.empty(6)
-    for oi in range(npose):
+    for oi in range(lo, hi):
         q = order[oi]
-        rot = rotations[q]
-        ok_pose = True
-        dprod = 1.0
-        for i in range(6):
-            # platform joint in the world
-            r0 = rot[0, 0] * pj[i, 0] + rot[0, 1] * pj[i, 1] + rot[0, 2] * pj[i, 2]
-            r1 = rot[1, 0] * pj[i, 0] + rot[1, 1] * pj[i, 1] + rot[1, 2] * pj[i, 2]
-            r2 = rot[2, 0] * pj[i, 0] + rot[2, 1] * pj[i, 1] + rot[2, 2] * pj[i, 2]
-            p0 = offsets[q, 0] + r0
-            p1 = offsets[q, 1] + r1
-            p2 = zc + offsets[q, 2] + r2
-            d0, d1, d2 = p0 - pv[i, 0], p1 - pv[i, 1], p2 - pv[i, 2]
-            du = d0 * ux[i, 0] + d1 * ux[i, 1] + d2 * ux[i, 2]
-            dw = d0 * wx[i, 0] + d1 * wx[i, 1] + d2 * wx[i, 2]
-            kk = (d0 * d0 + d1 * d1 + d2 * d2 + li * li - ls2) / (2 * li)
-            rho = math.hypot(du, dw)
-            ratio = kk / rho if rho > 0 else math.inf
-            closable = abs(ratio) <= 1.0
-            rc = min(1.0, max(-1.0, ratio))
-            phi_cf = math.atan2(dw, du) + math.acos(rc)
-            if not use_newton:
-                f = phi_cf
-                ok = closable
-                it = 0
-            else:
-                f = phi_cf if oi == 0 else phi[parent[q], i]
-                it = 0
-                ok = False
-                while True:
-                    cf, sf = math.cos(f), math.sin(f)
-                    c0 = li * (cf * ux[i, 0] + sf * wx[i, 0])
-                    c1 = li * (cf * ux[i, 1] + sf * wx[i, 1])
-                    c2 = li * (cf * ux[i, 2] + sf * wx[i, 2])
-                    s0, s1, s2 = d0 - c0, d1 - c1, d2 - c2
-                    h = (s0 * s0 + s1 * s1 + s2 * s2 - ls2) / ls2
-                    if not math.isfinite(h):
-                        break
-                    if abs(h) <= tol:
-                        ok = it < iter_max
-                        break
-                    if it >= iter_max:
-                        break
-                    ec0, ec1, ec2 = _cross(ax[i, 0], ax[i, 1], ax[i, 2], c0, c1, c2)
-                    jv = -2.0 * (s0 * ec0 + s1 * ec1 + s2 * ec2) / ls2
-                    step = h / jv
-                    if not math.isfinite(step):
-                        break
-                    f = f - step
-                    it += 1
-            phi[q, i] = f
-            # the six legs form one NR system with a diagonal J_v: its iteration
-            # count is that of the slowest leg
-            if it > iters[q]:
-                iters[q] = it
-            if not ok:
-                ok_pose = False
-            # transmission term and the normalised determinant (product of |cos|)
-            cf, sf = math.cos(f), math.sin(f)
-            c0 = li * (cf * ux[i, 0] + sf * wx[i, 0])
-            c1 = li * (cf * ux[i, 1] + sf * wx[i, 1])
-            c2 = li * (cf * ux[i, 2] + sf * wx[i, 2])
-            s0, s1, s2 = d0 - c0, d1 - c1, d2 - c2
-            ec0, ec1, ec2 = _cross(ax[i, 0], ax[i, 1], ax[i, 2], c0, c1, c2)
-            t = s0 * ec0 + s1 * ec1 + s2 * ec2
-            nrm = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2) * math.sqrt(ec0 * ec0 + ec1 * ec1 + ec2 * ec2)
-            cosv = abs(t) / nrm if nrm > 0 else 0.0
-            if not math.isfinite(cosv):
-                cosv = 0.0
-            dprod *= cosv
-            sv[i, 0], sv[i, 1], sv[i, 2] = s0, s1, s2
-            rv[i, 0], rv[i, 1], rv[i, 2] = r0, r1, r2
-            tr[i] = t
-        conv[q] = ok_pose
-        det_norm[q] = dprod
-        if not need_value and not (ok_pose and dprod >= eps_det):
+        _pose(q, oi == 0, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, phi, use_newton, iter_max, tol,
+              need_value, conv, det_norm, inv_kappa, iters, m, b, wd, we, sv, rv, tr)
+        if stop_early and not (conv[q] and det_norm[q] >= eps_det):
             return oi + 1
+    return hi
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _summarise(d, designs, conv, det_norm, inv_kappa, iters, eps_det, need_value,
+               feasible, code, fail_pose, total_iter, det_min, assembled, gdi):
+    npose = conv.size
+    ok_all = True
+    all_conv = True
+    dmin = np.inf
+    for q in range(npose):
+        total_iter[d] += iters[q]
+        if not conv[q]:
+            all_conv = False
+        if det_norm[q] < dmin:
+            dmin = det_norm[q]
+        if ok_all and not (conv[q] and det_norm[q] >= eps_det):
+            ok_all = False
+            fail_pose[d] = q
+            code[d] = NR_FAIL if not conv[q] else DET_FAIL
+    finite = True
+    for k in range(designs.shape[1]):
+        if not math.isfinite(designs[d, k]):
+            finite = False
+    feasible[d] = ok_all and finite
+    assembled[d] = all_conv
+    if all_conv:
+        det_min[d] = dmin
         if need_value:
-            # row i of A_inv·diag(1/LC ×3, 1 ×3): [s_i/LC, r_i × s_i] / (s_i·(e_i×c_i))
-            for i in range(6):
-                ti = tr[i]
-                m[i, 0] = sv[i, 0] / (ti * lc)
-                m[i, 1] = sv[i, 1] / (ti * lc)
-                m[i, 2] = sv[i, 2] / (ti * lc)
-                x0, x1, x2 = _cross(rv[i, 0], rv[i, 1], rv[i, 2], sv[i, 0], sv[i, 1], sv[i, 2])
-                m[i, 3] = x0 / ti
-                m[i, 4] = x1 / ti
-                m[i, 5] = x2 / ti
-            for a in range(6):
-                for c in range(a, 6):
-                    acc = 0.0
-                    for k in range(6):
-                        acc += m[a, k] * m[c, k]
-                    b[a, c] = acc
-                    b[c, a] = acc
-            lo, hi = _sym_eig_extremes(b, wd, we)
-            v = math.sqrt(lo / hi) if (hi > 0 and lo > 0 and math.isfinite(hi)) else 0.0
-            inv_kappa[q] = v if math.isfinite(v) else 0.0
-    return npose
+            acc = 0.0
+            for q in range(npose):
+                acc += inv_kappa[q]
+            gdi[d] = 100.0 * acc / npose
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def evaluate_designs(designs, offsets, rotations, order, parent, use_newton, iter_max, tol, eps_det, need_value):
-    """Per design: (feasible, fail_code, fail_pose, nr_iterations, min det_norm, assembled, gdi %)."""
+def evaluate_designs(designs, offsets, rotations, order, ring_starts, parent, use_newton, iter_max, tol, eps_det,
+                     need_value, pose_parallel, nthreads):
+    """Per design: (feasible, fail_code, fail_pose, nr_iterations, min det_norm, assembled, gdi %).
+
+    Threads share out the designs, or, with ``pose_parallel`` (a batch too small to
+    keep every thread busy), the poses of each continuation ring of one design.
+    Without ``need_value`` a design stops at its first failing pose (or ring).
+    """
     n = designs.shape[0]
     npose = offsets.shape[0]
     feasible = np.zeros(n, dtype=np.bool_)
@@ -297,44 +336,60 @@ def evaluate_designs(designs, offsets, rotations, order, parent, use_newton, ite
         for jj in range(2):
             theta[2 * k + jj] = math.radians(120.0 * k)
             side[2 * k + jj] = 1.0 if jj == 0 else -1.0
+    nring = ring_starts.size - 1
+    if pose_parallel:
+        for d in range(n):
+            dz = designs[d]
+            ax = np.empty((6, 3)); ux = np.empty((6, 3)); wx = np.empty((6, 3))  # noqa: E702
+            pv = np.empty((6, 3)); pj = np.empty((6, 3))  # noqa: E702
+            _geometry(dz, theta, side, ax, ux, wx, pv, pj)
+            phi = np.empty((npose, 6))
+            conv = np.zeros(npose, dtype=np.bool_)
+            det_norm = np.zeros(npose)
+            inv_kappa = np.zeros(npose)
+            iters = np.zeros(npose, dtype=np.int64)
+            stopped = False
+            for r in range(nring):
+                lo, hi = ring_starts[r], ring_starts[r + 1]
+                size = hi - lo
+                nchunk = min(nthreads, size)
+                for c in prange(nchunk):
+                    a = lo + (size * c) // nchunk
+                    z = lo + (size * (c + 1)) // nchunk
+                    _poses(a, z, order, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, phi, use_newton,
+                           iter_max, tol, eps_det, need_value, conv, det_norm, inv_kappa, iters, False)
+                if not need_value:
+                    for oi in range(lo, hi):
+                        q = order[oi]
+                        if not (conv[q] and det_norm[q] >= eps_det):
+                            fail_pose[d] = q
+                            code[d] = NR_FAIL if not conv[q] else DET_FAIL
+                            stopped = True
+                            break
+                if stopped:
+                    break
+            if not stopped:
+                _summarise(d, designs, conv, det_norm, inv_kappa, iters, eps_det, need_value,
+                           feasible, code, fail_pose, total_iter, det_min, assembled, gdi)
+        return feasible, code, fail_pose, total_iter, det_min, assembled, gdi
     for d in prange(n):
+        dz = designs[d]
+        ax = np.empty((6, 3)); ux = np.empty((6, 3)); wx = np.empty((6, 3))  # noqa: E702
+        pv = np.empty((6, 3)); pj = np.empty((6, 3))  # noqa: E702
+        _geometry(dz, theta, side, ax, ux, wx, pv, pj)
         phi = np.empty((npose, 6))
         conv = np.zeros(npose, dtype=np.bool_)
         det_norm = np.zeros(npose)
         inv_kappa = np.zeros(npose)
         iters = np.zeros(npose, dtype=np.int64)
-        done = _one_design(designs[d], offsets, rotations, order, parent, use_newton, iter_max, tol, eps_det,
-                           need_value, theta, side, phi, conv, det_norm, inv_kappa, iters)
+        done = _poses(0, npose, order, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, phi, use_newton,
+                      iter_max, tol, eps_det, need_value, conv, det_norm, inv_kappa, iters, not need_value)
         if done < npose:
             # stopped early at a failing pose: infeasible, nothing more is needed
             q = order[done - 1]
             fail_pose[d] = q
             code[d] = NR_FAIL if not conv[q] else DET_FAIL
             continue
-        ok_all = True
-        all_conv = True
-        dmin = np.inf
-        for q in range(npose):
-            total_iter[d] += iters[q]
-            if not conv[q]:
-                all_conv = False
-            if det_norm[q] < dmin:
-                dmin = det_norm[q]
-            if ok_all and not (conv[q] and det_norm[q] >= eps_det):
-                ok_all = False
-                fail_pose[d] = q
-                code[d] = NR_FAIL if not conv[q] else DET_FAIL
-        finite = True
-        for k in range(10):
-            if not math.isfinite(designs[d, k]):
-                finite = False
-        feasible[d] = ok_all and finite
-        assembled[d] = all_conv
-        if all_conv:
-            det_min[d] = dmin
-            if need_value:
-                acc = 0.0
-                for q in range(npose):
-                    acc += inv_kappa[q]
-                gdi[d] = 100.0 * acc / npose
+        _summarise(d, designs, conv, det_norm, inv_kappa, iters, eps_det, need_value,
+                   feasible, code, fail_pose, total_iter, det_min, assembled, gdi)
     return feasible, code, fail_pose, total_iter, det_min, assembled, gdi
