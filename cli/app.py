@@ -12,7 +12,7 @@ import typer
 from penalopt.config import load_study
 from penalopt.errors import ConfigError, PenaloptError
 from penalopt.results import check_writable
-from penalopt.study import build_study, check_reference, evaluate_design, run_study
+from penalopt.study import build_study, check_reference, evaluate_design, load_run, resume_study, run_study
 
 EXIT_USAGE = 2  # bad input: config, overrides, output folder
 EXIT_INTERRUPTED = 130  # Ctrl-C: the summary of the best design so far is written
@@ -39,7 +39,8 @@ def _load(study: Path, overrides: list[str] | None, seed: int | None = None):
 
 @app.command()
 def run(
-    study: StudyArg,
+    study: Annotated[Optional[Path], typer.Argument(help="study file (YAML)", show_default=False)] = None,
+    resume: Annotated[Optional[Path], typer.Option("--resume", help="continue the interrupted run in this folder")] = None,
     out: Annotated[Optional[Path], typer.Option("--out", help="run folder (default: OUTPUT/NAME/OPTIMIZER-seedN)")] = None,
     seed: Annotated[Optional[int], typer.Option("--seed", help="random seed (overrides the study's)")] = None,
     set_: SetOpt = None,
@@ -48,11 +49,21 @@ def run(
 ) -> None:
     """Run a study: optimise the penalised objective and write the results folder."""
     try:
-        s = _load(study, set_, seed)
-        check_reference(s)
-        check_writable(out if out is not None else s.default_run_folder())
-        progress = None if quiet else _progress_printer(s)
-        result = run_study(s, out, force=force, progress=progress)
+        if resume is not None:
+            if study is not None or out is not None or set_ or seed is not None:
+                raise ConfigError("--resume takes the run folder alone (its study.yaml holds the settings)",
+                                  field="--resume")
+            s = load_run(resume)
+            progress = None if quiet else _progress_printer(s)
+            result = resume_study(resume, progress=progress)
+        else:
+            if study is None:
+                raise ConfigError("give a study file, or --resume RUN_FOLDER", field="STUDY")
+            s = _load(study, set_, seed)
+            check_reference(s)
+            check_writable(out if out is not None else s.default_run_folder())
+            progress = None if quiet else _progress_printer(s)
+            result = run_study(s, out, force=force, progress=progress)
     except PenaloptError as exc:
         fail(str(exc))
     except KeyboardInterrupt as exc:

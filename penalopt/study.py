@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import platform
 import sys
 import time
@@ -15,7 +16,7 @@ import yaml
 
 from . import __version__
 from .config import StudySpec, split_optimizer
-from .errors import AssemblyError, ConfigError
+from .errors import AssemblyError, ConfigError, OutputError
 from .mechanisms import MECHANISMS, AssemblySettings, Mechanism
 from .optimizers import OPTIMIZERS, Problem, Termination
 from .optimizers.base import IterationRecord, OptimizerOptions
@@ -133,14 +134,47 @@ def resolved_settings(study: Study) -> dict[str, Any]:
 ProgressFn = Callable[[IterationRecord, float], None]
 
 
-def run_study(study: Study, folder: Path | None = None, *, force: bool = False, progress: ProgressFn | None = None) -> StudyResult:
-    """Run the optimiser on the penalised objective and write the run folder."""
+def load_run(folder: Path) -> Study:
+    """The study of an existing run folder, from the settings copy it holds."""
+    from .config import load_study
+
+    folder = Path(folder)
+    copy = folder / STUDY_COPY
+    if not copy.is_file():
+        raise OutputError(f"{folder}: no {STUDY_COPY} here: not a penalopt run folder (or it died before starting)")
+    return build_study(load_study(copy), file=str(copy))
+
+
+def resume_study(folder: Path, *, progress: ProgressFn | None = None) -> StudyResult:
+    """Continue an interrupted or killed run to exactly the result an uninterrupted run gives."""
+    folder = Path(folder)
+    summary = folder / SUMMARY
+    if summary.is_file():
+        try:
+            status = json.loads(summary.read_text(encoding="utf-8")).get("status")
+        except json.JSONDecodeError:
+            status = None
+        if status == "completed":
+            raise OutputError(f"{folder}: this run is already complete; nothing to resume")
+    return run_study(load_run(folder), folder, progress=progress, resume=True)
+
+
+def run_study(study: Study, folder: Path | None = None, *, force: bool = False, progress: ProgressFn | None = None,
+              resume: bool = False) -> StudyResult:
+    """Run the optimiser on the penalised objective and write the run folder.
+
+    With ``resume`` the folder's journal is replayed first (see results.Journal).
+    """
     f_g = check_reference(study)
-    exact = folder is not None
-    folder = claim_run_folder(Path(folder) if folder is not None else study.default_run_folder(), exact=exact, force=force)
     settings = resolved_settings(study)
-    atomic_write_text(folder / STUDY_COPY, yaml.safe_dump(jsonable(settings), sort_keys=False, allow_unicode=True))
-    journal = Journal(folder, study.names)
+    if resume:
+        folder = Path(folder)
+    else:
+        exact = folder is not None
+        folder = claim_run_folder(Path(folder) if folder is not None else study.default_run_folder(), exact=exact,
+                                  force=force)
+        atomic_write_text(folder / STUDY_COPY, yaml.safe_dump(jsonable(settings), sort_keys=False, allow_unicode=True))
+    journal = Journal(folder, study.names, resume=resume)
     sense = 1.0 if study.mechanism.objective.sense == "min" else -1.0
 
     evaluator = study.objective
@@ -151,8 +185,11 @@ def run_study(study: Study, folder: Path | None = None, *, force: bool = False, 
         pool = evaluator = PoolEvaluator(study.objective, study.spec.model_dump(), study.file, study.spec.workers)
 
     def cost(designs: np.ndarray) -> np.ndarray:
-        batch = evaluator(designs)
-        journal.write_batch(batch)
+        batch = journal.next_replayed(designs)
+        fresh = batch is None
+        if fresh:
+            batch = evaluator(designs)
+        journal.write_batch(batch, write=fresh)
         return batch.cost
 
     def on_iteration(rec: IterationRecord) -> None:
@@ -160,10 +197,12 @@ def run_study(study: Study, folder: Path | None = None, *, force: bool = False, 
         if progress is not None:
             progress(rec, sense * rec.best_cost)
 
-    problem = Problem(cost, study.lower, study.upper, study.x0, study.termination, sense=sense, on_iteration=on_iteration)
+    offset = journal.replay_wall_s  # wall time already spent before a resume
+    problem = Problem(cost, study.lower, study.upper, study.x0, study.termination, sense=sense, on_iteration=on_iteration,
+                      clock=lambda: time.perf_counter() + offset)
     optimizer = OPTIMIZERS[study.spec.optimizer["name"]](study.optimizer_options)
     rng = np.random.default_rng(study.spec.seed)
-    t0 = time.perf_counter()
+    t0 = time.perf_counter() - offset
     status, error = "completed", None
     outcome = None
     try:
@@ -212,6 +251,7 @@ def build_summary(study: Study, journal: Journal, settings: dict[str, Any], f_g:
         "n_evaluations": journal.n,
         "evaluations_to_best": (best["evaluation"] + 1) if best else None,
         "n_iterations": iterations,
+        "resumed": bool(journal.replay_iterations),
         "restarts": restarts,
         "model_calls": journal.model_calls,
         "outcomes": dict(sorted(journal.outcomes.items())),

@@ -348,8 +348,10 @@ class HuntPlatform(Mechanism):
         ok_all = converged & det_ok
         feasible = ok_all.all(axis=1) & np.all(np.isfinite(designs), axis=1)
         reason = np.full(n, "", dtype=object)
+        order = ws.order
         for i in np.flatnonzero(~feasible):
-            bad = np.flatnonzero(~ok_all[i])
+            # the first failing pose met by the continuation (home outward), as the kernel reports it
+            bad = order[np.flatnonzero(~ok_all[i][order])]
             if bad.size == 0:
                 reason[i] = "non_finite_design"
                 continue

@@ -263,7 +263,11 @@ def _pose(q, home, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, phi, use_
 @njit(cache=True, nogil=True, error_model="numpy")
 def _poses(lo, hi, order, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, phi, use_newton, iter_max, tol,
            eps_det, need_value, conv, det_norm, inv_kappa, iters, stop_early):
-    """Poses order[lo:hi] in sequence, with private work arrays; returns the index where it stopped."""
+    """Poses order[lo:hi] in sequence, with private work arrays; returns the index where it stopped.
+
+    stop_early: 0 never, 1 at a pose where the loops do not close (the design then has no
+    objective value), 2 at any failing pose (feasibility is all that is asked).
+    """
     m = np.empty((6, 6))
     b = np.empty((6, 6))
     wd = np.empty(6)
@@ -275,19 +279,20 @@ def _poses(lo, hi, order, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, ph
         q = order[oi]
         _pose(q, oi == 0, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, phi, use_newton, iter_max, tol,
               need_value, conv, det_norm, inv_kappa, iters, m, b, wd, we, sv, rv, tr)
-        if stop_early and not (conv[q] and det_norm[q] >= eps_det):
+        if (stop_early == 1 and not conv[q]) or (stop_early == 2 and not (conv[q] and det_norm[q] >= eps_det)):
             return oi + 1
     return hi
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _summarise(d, designs, conv, det_norm, inv_kappa, iters, eps_det, need_value,
+def _summarise(d, designs, order, conv, det_norm, inv_kappa, iters, eps_det, need_value,
                feasible, code, fail_pose, total_iter, det_min, assembled, gdi):
     npose = conv.size
     ok_all = True
     all_conv = True
     dmin = np.inf
-    for q in range(npose):
+    for oi in range(npose):
+        q = order[oi]
         total_iter[d] += iters[q]
         if not conv[q]:
             all_conv = False
@@ -357,19 +362,26 @@ def evaluate_designs(designs, offsets, rotations, order, ring_starts, parent, us
                     a = lo + (size * c) // nchunk
                     z = lo + (size * (c + 1)) // nchunk
                     _poses(a, z, order, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, phi, use_newton,
-                           iter_max, tol, eps_det, need_value, conv, det_norm, inv_kappa, iters, False)
-                if not need_value:
-                    for oi in range(lo, hi):
+                           iter_max, tol, eps_det, need_value, conv, det_norm, inv_kappa, iters, 0)
+                for oi in range(lo, hi):
+                    q = order[oi]
+                    if (not conv[q]) or (not need_value and det_norm[q] < eps_det):
+                        stopped = True
+                # a ring where the loops do not all close ends the design (so does any
+                # failure when only feasibility is asked): report its first failure
+                if stopped:
+                    for oi in range(0, hi):
                         q = order[oi]
                         if not (conv[q] and det_norm[q] >= eps_det):
                             fail_pose[d] = q
                             code[d] = NR_FAIL if not conv[q] else DET_FAIL
-                            stopped = True
                             break
+                    for oi in range(0, hi):
+                        total_iter[d] += iters[order[oi]]
                 if stopped:
                     break
             if not stopped:
-                _summarise(d, designs, conv, det_norm, inv_kappa, iters, eps_det, need_value,
+                _summarise(d, designs, order, conv, det_norm, inv_kappa, iters, eps_det, need_value,
                            feasible, code, fail_pose, total_iter, det_min, assembled, gdi)
         return feasible, code, fail_pose, total_iter, det_min, assembled, gdi
     for d in prange(n):
@@ -383,13 +395,16 @@ def evaluate_designs(designs, offsets, rotations, order, ring_starts, parent, us
         inv_kappa = np.zeros(npose)
         iters = np.zeros(npose, dtype=np.int64)
         done = _poses(0, npose, order, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, phi, use_newton,
-                      iter_max, tol, eps_det, need_value, conv, det_norm, inv_kappa, iters, not need_value)
+                      iter_max, tol, eps_det, need_value, conv, det_norm, inv_kappa, iters, 1 if need_value else 2)
         if done < npose:
             # stopped early at a failing pose: infeasible, nothing more is needed
-            q = order[done - 1]
-            fail_pose[d] = q
-            code[d] = NR_FAIL if not conv[q] else DET_FAIL
+            for oi in range(done):
+                q = order[oi]
+                total_iter[d] += iters[q]
+                if fail_pose[d] < 0 and not (conv[q] and det_norm[q] >= eps_det):
+                    fail_pose[d] = q
+                    code[d] = NR_FAIL if not conv[q] else DET_FAIL
             continue
-        _summarise(d, designs, conv, det_norm, inv_kappa, iters, eps_det, need_value,
+        _summarise(d, designs, order, conv, det_norm, inv_kappa, iters, eps_det, need_value,
                    feasible, code, fail_pose, total_iter, det_min, assembled, gdi)
     return feasible, code, fail_pose, total_iter, det_min, assembled, gdi

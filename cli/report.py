@@ -1,0 +1,119 @@
+"""Reporting commands: ``penalopt compare`` (tables) and ``penalopt plot`` (figures).
+
+Picked up by penalopt_cli.app._register_extra_commands(). Both commands only
+read result folders (summary.json, history.csv, study.yaml); nothing is rerun.
+"""
+
+from __future__ import annotations
+
+from enum import Enum
+from pathlib import Path
+from typing import Annotated, Callable, Optional
+
+import typer
+
+from penalopt.errors import OutputError, PenaloptError
+
+ResultDirs = Annotated[
+    list[Path],
+    typer.Argument(help="run folders (holding summary.json), or folders holding run folders", show_default=False),
+]
+
+
+class OutputFormat(str, Enum):
+    markdown = "markdown"
+    csv = "csv"
+    json = "json"
+
+
+class PaperTable(str, Enum):
+    table1 = "table1"
+    table3 = "table3"
+
+
+class TableLayout(str, Enum):
+    auto = "auto"
+    columns = "runs-as-columns"
+    rows = "runs-as-rows"
+
+
+class PlotKind(str, Enum):
+    convergence = "convergence"
+    design = "design"
+    slice = "slice"
+    all = "all"
+
+
+class XAxis(str, Enum):
+    evaluations = "evaluations"
+    iterations = "iterations"
+    time = "time"
+
+
+def register(app: typer.Typer, fail: Callable[[str], None]) -> None:
+    """Add ``compare`` and ``plot`` to the penalopt app; user errors go through ``fail``."""
+
+    @app.command()
+    def compare(
+        result_dirs: ResultDirs,
+        fmt: Annotated[OutputFormat, typer.Option("--format", help="markdown for people; csv and json: one record per run")] = OutputFormat.markdown,
+        paper: Annotated[Optional[PaperTable], typer.Option("--paper", help="add the paper's columns: table1 (ejector) or table3 (Hunt)")] = None,
+        layout: Annotated[TableLayout, typer.Option("--layout", help="markdown only: runs as columns (like Table III) or as rows; auto picks by count")] = TableLayout.auto,
+        out: Annotated[Optional[Path], typer.Option("--out", help="write to this file (atomically) instead of stdout")] = None,
+    ) -> None:
+        """Compare finished runs: best value, best design, evaluations, time (Table III-like)."""
+        from penalopt import compare as cmp
+        from penalopt.results import atomic_write_text, check_writable
+
+        try:
+            if out is not None:
+                _check_out_file(out, check_writable)
+            comparison = cmp.compare(result_dirs, paper=paper.value if paper else None)
+            text = cmp.render(comparison, fmt.value, layout.value)
+            if out is not None:
+                try:
+                    atomic_write_text(out, text)
+                except OSError as exc:
+                    raise OutputError(f"{out}: cannot write it ({exc.strerror or exc})") from None
+        except PenaloptError as exc:
+            fail(str(exc))
+            return
+        if out is None:
+            typer.echo(text, nl=False)
+        else:
+            typer.echo(f"written: {out}", err=True)
+
+    @app.command()
+    def plot(
+        result_dirs: ResultDirs,
+        out: Annotated[Path, typer.Option("--out", help="folder for the PNG files (created if needed)")] = Path("."),
+        kind: Annotated[PlotKind, typer.Option("--kind", help="convergence (all runs on one figure), design and slice (one per run), or all")] = PlotKind.all,
+        x: Annotated[XAxis, typer.Option("--x", help="convergence: x-axis")] = XAxis.evaluations,
+        paper: Annotated[Optional[PaperTable], typer.Option("--paper", help="convergence: draw the paper's best values as reference lines")] = None,
+        parameter: Annotated[Optional[str], typer.Option("--parameter", help="slice: vary this parameter alone about the best design, instead of the line G → best")] = None,
+        t_max: Annotated[float, typer.Option("--t-max", help="slice: how far along G → best, in units of |best − G|")] = 2.0,
+        points: Annotated[int, typer.Option("--points", help="slice: number of evaluated designs")] = 121,
+    ) -> None:
+        """Draw figures from finished runs: convergence (Figure 8), designs (Figure 7), objective slice (Figure 3)."""
+        from penalopt import plots
+
+        notes: list[str] = []
+        try:
+            paths = plots.plot_runs(result_dirs, out, kind=kind.value, x=x.value, paper=paper.value if paper else None,
+                                    parameter=parameter, t_max=t_max, points=points, notes=notes)
+        except PenaloptError as exc:
+            fail(str(exc))
+            return
+        for note in notes:
+            typer.echo(f"penalopt: note: {note}", err=True)
+        for path in paths:
+            typer.echo(str(path))
+
+
+def _check_out_file(out: Path, check_writable) -> None:
+    """Fail before any work if --out cannot be written as a file."""
+    if out.exists() and out.is_dir():
+        raise OutputError(f"{out}: is a folder; --out names the file to write")
+    if not out.parent.is_dir():
+        raise OutputError(f"{out}: the folder {out.parent} does not exist")
+    check_writable(out.parent)

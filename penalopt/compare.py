@@ -1,0 +1,600 @@
+"""Comparison tables of finished runs (the paper's Table III, and Table I).
+
+Everything here is read from the files a run leaves behind (summary.json);
+nothing is re-evaluated. One record per run holds the study, the optimiser,
+the seed, the status, the best value with the objective's unit, the best
+design with each parameter's unit, the evaluations to the best and in total,
+the iterations (generations) and the wall time.
+
+Layouts
+-------
+``markdown``
+    For people. With few columns (runs plus paper references, at most
+    ``AUTO_COLUMNS``) the table is laid out like Table III: one row per
+    quantity (study, optimiser, …, best value, each parameter, evaluations),
+    one column per run, and a ``unit`` column. With more runs, one row per run
+    and one column per quantity, the unit in the column header. A unit shared
+    by all runs goes into the unit column / header; where runs differ (two
+    objectives, two mechanisms) each cell carries its own unit. When runs
+    share (study, optimizer) with several seeds a second table gives, per
+    group, the median, min–max and interquartile range of the best value and
+    of the evaluations to the best.
+``csv``
+    One row per run (and one per paper reference column, ``source = paper``),
+    flat columns; see ``RUN_COLUMNS``; the best design as ``best.<name>`` and
+    its units as ``unit.<name>``.
+``json``
+    ``{"format": "penalopt.compare/1", "runs": [...], "groups": [...],
+    "paper": [...]}`` with the records of the csv (NaN written as null) and
+    the per-group statistics.
+
+Runs of different mechanisms may be compared in one call: the parameter rows
+are the union of the mechanisms' parameters (in order of first appearance) and
+a run has no value for the parameters of another mechanism.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Literal, Sequence
+
+import numpy as np
+import pandas as pd
+
+from .errors import ConfigError, OutputError
+from .results import SUMMARY, jsonable, read_summary
+
+Format = Literal["markdown", "csv", "json"]
+Layout = Literal["auto", "runs-as-columns", "runs-as-rows"]
+FORMATS = ("markdown", "csv", "json")
+LAYOUTS = ("auto", "runs-as-columns", "runs-as-rows")
+AUTO_COLUMNS = 8  # "auto": runs as columns up to this many columns (runs + paper references)
+
+# -- the paper's published figures ------------------------------------------------------
+#
+# Values are in penalopt's units (those the mechanisms declare). One conversion:
+# the paper lists LC in µm (Table III) or mm (Table II) while our LC is an inverse
+# length in 1/mm (docs/hunt.md); the paper's "6.1" corresponds to 6.1e-3 1/mm.
+# The ejector's Table I gives one evaluation count per objective ("the optimal
+# values are found with respectively 1108 and 390 evaluations", section 4): it is
+# recorded as the total count, n_evaluations.
+PAPER: dict[str, dict[str, Any]] = {
+    # Table I. "optimization results of the planar ejector" (Nelder–Mead simplex from
+    # x = −2, z = 12, l = 12 cm), section 4.
+    "table1": {
+        "title": "Table I, optimization results of the planar ejector",
+        "mechanism": "ejector",
+        "columns": [
+            {"label": "paper: min. max. torque", "objective": "max_torque", "sense": "min",
+             "optimizer": "simplex", "value": 0.168,
+             "design": {"x": -1.46, "z": 7.04, "l": 9.57}, "n_evaluations": 1108},
+            {"label": "paper: max. final velocity", "objective": "final_velocity", "sense": "max",
+             "optimizer": "simplex", "value": 5.03,
+             "design": {"x": -3.08, "z": 6.58, "l": 8.21}, "n_evaluations": 390},
+        ],
+    },
+    # Table III. "Comparison between optimization methods" (Hunt platform, average
+    # isotropy = GDI, eq. 26), section 5.2. f(G) = 26.45 % is the "Initial (G)"
+    # column of Table II; the generations of the best GA and ES individuals (407th
+    # and 306th) are from the text of section 5.2.
+    "table3": {
+        "title": "Table III, comparison between optimization methods (Hunt platform)",
+        "mechanism": "hunt",
+        "reference_value": 26.45,
+        "columns": [
+            {"label": "paper: Simplex", "objective": "gdi", "sense": "max", "optimizer": "simplex", "value": 58.12,
+             "design": {"zc": 263.6, "LI": 220.4, "LS": 300.0, "RB": 50.0, "RP": 163.5, "H": 10.0,
+                        "alpha": 0.0, "beta": 8.0, "psi": 5.0, "LC": 6.1e-3}},
+            {"label": "paper: Genetic", "objective": "gdi", "sense": "max", "optimizer": "genetic algorithm",
+             "value": 58.07, "iteration_of_best": 407,
+             "design": {"zc": 266.1, "LI": 220.2, "LS": 299.4, "RB": 52.1, "RP": 166.4, "H": 10.3,
+                        "alpha": 0.1, "beta": 8.4, "psi": 5.1, "LC": 6.0e-3}},
+            {"label": "paper: Evolutionary", "objective": "gdi", "sense": "max", "optimizer": "evolution strategy",
+             "value": 58.12, "iteration_of_best": 306,
+             "design": {"zc": 263.2, "LI": 219.4, "LS": 300.0, "RB": 50.4, "RP": 162.2, "H": 10.0,
+                        "alpha": 0.0, "beta": 7.4, "psi": 5.0, "LC": 6.2e-3}},
+        ],
+    },
+}
+
+# The fixed (non-parameter) fields of a run record, in csv column order.
+RUN_COLUMNS = [
+    "source",  # "run" or "paper"
+    "run",  # short unique label (the run folder's name, with parents where needed)
+    "folder",
+    "study",
+    "mechanism",
+    "objective",
+    "sense",
+    "objective_unit",
+    "optimizer",
+    "seed",
+    "status",
+    "stop_reason",
+    "best_feasible",
+    "best_value",
+    "reference_value",  # f(G)
+    "evaluations_to_best",
+    "n_evaluations",
+    "iteration_of_best",
+    "n_iterations",
+    "restarts",
+    "model_calls",
+    "wall_time_s",
+]
+STAT_FIELDS = ("best_value", "evaluations_to_best")
+INT_COLUMNS = ("seed", "evaluations_to_best", "n_evaluations", "iteration_of_best", "n_iterations", "restarts",
+               "model_calls")
+
+
+# -- reading run folders ---------------------------------------------------------------
+def find_run_folders(paths: Iterable[str | Path]) -> list[Path]:
+    """Run folders named by ``paths``, in the order given, each at most once.
+
+    A path holding summary.json is a run folder (a path to summary.json itself
+    stands for its folder). A folder without one is searched for run folders
+    below it (e.g. results/hunt/ holding simplex-seed1/ and ga-seed1/), which
+    are taken in sorted order; finding none is an OutputError.
+    """
+    found: list[Path] = []
+    seen: set[Path] = set()
+    for raw in paths:
+        path = Path(raw)
+        if path.is_file() and path.name == SUMMARY:
+            path = path.parent
+        if not path.exists():
+            raise OutputError(f"{path}: no such folder")
+        if not path.is_dir():
+            raise OutputError(f"{path}: not a folder (expected a run folder holding {SUMMARY})")
+        if (path / SUMMARY).exists():
+            candidates = [path]
+        else:
+            candidates = sorted(p.parent for p in path.rglob(SUMMARY) if p.is_file())
+            if not candidates:
+                raise OutputError(f"{path}: no {SUMMARY} here or in any folder below "
+                                  "(not a result folder, or the run has not finished)")
+        for cand in candidates:
+            key = cand.resolve()
+            if key not in seen:
+                seen.add(key)
+                found.append(cand)
+    return found
+
+
+def run_labels(folders: Sequence[Path]) -> list[str]:
+    """Shortest unique labels: the folder names, with parent folders added where two clash."""
+    parts = [Path(f).resolve().parts for f in folders]
+    depth = [1] * len(parts)
+    while True:
+        labels = ["/".join(p[-d:]) for p, d in zip(parts, depth)]
+        clash = {lab for lab in labels if labels.count(lab) > 1}
+        grow = [i for i, lab in enumerate(labels) if lab in clash and depth[i] < len(parts[i])]
+        if not grow:
+            return labels
+        for i in grow:
+            depth[i] += 1
+
+
+def load_summary(folder: Path) -> dict[str, Any]:
+    """summary.json of a run folder, checked to be a penalopt summary (OutputError if not)."""
+    summary = read_summary(folder)
+    path = Path(folder) / SUMMARY
+    if not isinstance(summary, dict) or not str(summary.get("format", "")).startswith("penalopt.summary/"):
+        raise OutputError(f"{path}: not a penalopt summary (no \"format\": \"penalopt.summary/…\")")
+    missing = [k for k in ("study", "mechanism", "objective", "optimizer") if k not in summary]
+    if missing:
+        raise OutputError(f"{path}: incomplete summary, missing {', '.join(missing)}")
+    if not isinstance(summary["objective"], dict) or "name" not in summary["objective"]:
+        raise OutputError(f"{path}: incomplete summary, \"objective\" has no name")
+    return summary
+
+
+def _num(x: Any) -> float:
+    """A JSON number (or null) as a float, NaN for anything missing."""
+    if x is None or isinstance(x, bool):
+        return math.nan
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def parameter_names(summary: dict[str, Any]) -> list[str]:
+    """The run's parameter names in the mechanism's order."""
+    ref = (summary.get("reference") or {}).get("design")
+    if isinstance(ref, dict) and ref:
+        return list(ref)
+    best = (summary.get("best") or {}).get("design")
+    if isinstance(best, dict) and best:
+        return list(best)
+    units = summary.get("units") or {}
+    return [k for k in units if k != summary["objective"]["name"]]
+
+
+def run_record(folder: Path, summary: dict[str, Any], label: str) -> dict[str, Any]:
+    """The flat record of one run (RUN_COLUMNS, then best.<name> and unit.<name>)."""
+    obj = summary["objective"]
+    best = summary.get("best") or {}
+    units = summary.get("units") or {}
+    design = best.get("design") or {}
+    rec: dict[str, Any] = {
+        "source": "run",
+        "run": label,
+        "folder": str(folder),
+        "study": summary.get("study"),
+        "mechanism": summary.get("mechanism"),
+        "objective": obj.get("name"),
+        "sense": obj.get("sense"),
+        "objective_unit": obj.get("unit", units.get(obj.get("name"), "")),
+        "optimizer": summary.get("optimizer"),
+        "seed": summary.get("seed"),
+        "status": summary.get("status"),
+        "stop_reason": summary.get("stop_reason"),
+        "best_feasible": best.get("feasible") if best else None,
+        "best_value": _num(best.get("value")),
+        "reference_value": _num((summary.get("reference") or {}).get("value")),
+        "evaluations_to_best": _num(summary.get("evaluations_to_best")),
+        "n_evaluations": _num(summary.get("n_evaluations")),
+        "iteration_of_best": _num(best.get("iteration")),
+        "n_iterations": _num(summary.get("n_iterations")),
+        "restarts": _num(summary.get("restarts")),
+        "model_calls": _num(summary.get("model_calls")),
+        "wall_time_s": _num(summary.get("wall_time_s")),
+    }
+    for name in parameter_names(summary):
+        rec[f"best.{name}"] = _num(design.get(name))
+        rec[f"unit.{name}"] = units.get(name, "")
+    return rec
+
+
+def paper_records(table: str) -> list[dict[str, Any]]:
+    """The records of one of the paper's tables (``PAPER``), in the run record layout."""
+    from .mechanisms import MECHANISMS
+
+    if table not in PAPER:
+        raise ConfigError(f"unknown paper table {table!r}; allowed: {', '.join(PAPER)}", field="--paper")
+    spec = PAPER[table]
+    mech = MECHANISMS[spec["mechanism"]]
+    units = {p.name: p.unit for p in mech.parameters}
+    out = []
+    for col in spec["columns"]:
+        rec = {k: math.nan for k in RUN_COLUMNS}
+        rec.update({
+            "source": "paper",
+            "run": col["label"],
+            "folder": None,
+            "study": None,
+            "mechanism": spec["mechanism"],
+            "objective": col["objective"],
+            "sense": col["sense"],
+            "objective_unit": mech.objectives[col["objective"]].unit,
+            "optimizer": col["optimizer"],
+            "seed": None,
+            "status": "published",
+            "stop_reason": None,
+            "best_feasible": None,
+            "best_value": col["value"],
+            "reference_value": spec.get("reference_value", math.nan),
+            "n_evaluations": col.get("n_evaluations", math.nan),
+            "iteration_of_best": col.get("iteration_of_best", math.nan),
+        })
+        for name in units:
+            rec[f"best.{name}"] = col["design"][name]
+            rec[f"unit.{name}"] = units[name]
+        out.append(rec)
+    return out
+
+
+# -- the comparison ----------------------------------------------------------------------
+@dataclass
+class Comparison:
+    """Runs (one row each), per-(study, optimizer) statistics and paper references."""
+
+    runs: pd.DataFrame
+    groups: pd.DataFrame
+    paper: pd.DataFrame
+    parameters: list[str]
+    paper_table: str | None = None
+    notes: list[str] = field(default_factory=list)
+
+    def records(self, *, include_paper: bool = True) -> pd.DataFrame:
+        """Runs then paper references, every column present (csv/json order)."""
+        frames = [self.runs] + ([self.paper] if include_paper and not self.paper.empty else [])
+        df = pd.concat(frames, ignore_index=True) if len(frames) > 1 else self.runs.copy()
+        cols = RUN_COLUMNS + [f"best.{n}" for n in self.parameters] + [f"unit.{n}" for n in self.parameters]
+        df = df.reindex(columns=cols)
+        for name in INT_COLUMNS:
+            # counts stay integers in the csv even where some are missing (nullable Int64)
+            df[name] = pd.to_numeric(df[name], errors="coerce").round().astype("Int64")
+        return df
+
+
+def compare(paths: Iterable[str | Path], *, paper: str | None = None) -> Comparison:
+    """Read the run folders named by ``paths`` (see find_run_folders) into a Comparison."""
+    folders = find_run_folders(paths)
+    summaries = [load_summary(f) for f in folders]
+    labels = run_labels(folders)
+    records = [run_record(f, s, lab) for f, s, lab in zip(folders, summaries, labels)]
+    params: list[str] = []
+    for s in summaries:
+        for name in parameter_names(s):
+            if name not in params:
+                params.append(name)
+    notes = []
+    mechanisms = list(dict.fromkeys(r["mechanism"] for r in records))
+    if len(mechanisms) > 1:
+        notes.append(f"runs of {len(mechanisms)} mechanisms ({', '.join(mechanisms)}): "
+                     "a parameter is blank in the runs of a mechanism that does not have it")
+    paper_df = pd.DataFrame()
+    if paper is not None:
+        precs = paper_records(paper)
+        pmech = PAPER[paper]["mechanism"]
+        if pmech not in mechanisms:
+            raise ConfigError(f"{paper} is the paper's table for the {pmech} mechanism, but the runs are of "
+                              f"{', '.join(mechanisms)}", field="--paper")
+        for name in (k[5:] for k in precs[0] if k.startswith("best.")):
+            if name not in params:
+                params.append(name)
+        paper_df = pd.DataFrame(precs)
+    runs = pd.DataFrame(records)
+    cols = RUN_COLUMNS + [f"best.{n}" for n in params] + [f"unit.{n}" for n in params]
+    runs = runs.reindex(columns=cols)
+    if not paper_df.empty:
+        paper_df = paper_df.reindex(columns=cols)
+    return Comparison(runs, group_statistics(runs), paper_df, params, paper, notes)
+
+
+def _better(values: pd.Series, sense: str) -> float:
+    vals = values.dropna()
+    if vals.empty:
+        return math.nan
+    return float(vals.max() if sense == "max" else vals.min())
+
+
+def group_statistics(runs: pd.DataFrame) -> pd.DataFrame:
+    """Per (study, optimizer): the number of runs, the seeds, and for the best value and
+    the evaluations to the best: median, min, max, quartiles and IQR.
+
+    Quartiles are pandas' default (linear interpolation between order statistics).
+    Runs without a best value (no evaluation written) count in ``runs`` but not in
+    the statistics.
+    """
+    rows = []
+    if runs.empty:
+        return pd.DataFrame()
+    for (study, optimizer), grp in runs.groupby(["study", "optimizer"], sort=False, dropna=False):
+        sense = grp["sense"].iloc[0]
+        row: dict[str, Any] = {
+            "study": study,
+            "optimizer": optimizer,
+            "mechanism": grp["mechanism"].iloc[0],
+            "objective": grp["objective"].iloc[0],
+            "sense": sense,
+            "objective_unit": grp["objective_unit"].iloc[0],
+            "runs": int(len(grp)),
+            "completed": int((grp["status"] == "completed").sum()),
+            "seeds": [None if pd.isna(s) else int(s) for s in grp["seed"]],
+            "best_value_best": _better(grp["best_value"], sense),
+        }
+        for col in STAT_FIELDS:
+            vals = pd.to_numeric(grp[col], errors="coerce").dropna()
+            if vals.empty:
+                stats = dict.fromkeys(("median", "min", "max", "q1", "q3", "iqr"), math.nan)
+            else:
+                q1, q3 = float(vals.quantile(0.25)), float(vals.quantile(0.75))
+                stats = {"median": float(vals.median()), "min": float(vals.min()), "max": float(vals.max()),
+                         "q1": q1, "q3": q3, "iqr": q3 - q1}
+            for k, v in stats.items():
+                row[f"{col}_{k}"] = v
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+# -- output ------------------------------------------------------------------------------
+def fmt_number(x: Any, digits: int = 4) -> str:
+    """A number for a person: at most ``digits`` significant digits (no trailing zeros),
+    integers as integers, '' for NaN/None."""
+    if x is None:
+        return ""
+    if isinstance(x, (bool, np.bool_)):
+        return "yes" if x else "no"
+    if isinstance(x, str):
+        return x
+    if isinstance(x, (int, np.integer)):
+        return str(int(x))
+    try:
+        f = float(x)
+    except (TypeError, ValueError):
+        return str(x)
+    if math.isnan(f):
+        return ""
+    if math.isinf(f):
+        return "inf" if f > 0 else "-inf"
+    text = f"{f:.{digits}g}"
+    return "0" if text == "-0" else text
+
+
+def _cell(value: Any) -> str:
+    s = fmt_number(value)
+    return s.replace("|", "\\|").replace("\n", " ")
+
+
+def _missing(x: Any) -> bool:
+    return x is None or x is pd.NA or (isinstance(x, float) and math.isnan(x))
+
+
+def _int(x: Any) -> Any:
+    return None if _missing(x) else int(x)
+
+
+@dataclass
+class _Row:
+    """One quantity of the human table: a label, the per-run values and their units."""
+
+    label: str
+    values: list[Any]
+    units: list[str]
+
+
+def _display_rows(df: pd.DataFrame, params: list[str]) -> list[_Row]:
+    n = len(df)
+    none = [""] * n
+
+    def col(name: str) -> list[Any]:
+        return [None if _missing(v) else v for v in df[name].tolist()]
+
+    status = []
+    for st, why, src in zip(col("status"), col("stop_reason"), col("source")):
+        status.append(st if src == "paper" or not why or why == st else f"{st} ({why})")
+    best = []
+    for v, feas in zip(col("best_value"), col("best_feasible")):
+        s = fmt_number(v)
+        best.append(f"{s} (infeasible)" if s and feas is not None and not feas else v)
+    objective = [f"{o} ({s})" if o else "" for o, s in zip(col("objective"), col("sense"))]
+    rows = [
+        _Row("study", col("study"), none),
+        _Row("optimizer", col("optimizer"), none),
+        _Row("seed", [_int(s) for s in col("seed")], none),
+        _Row("status", status, none),
+        _Row("objective", objective, none),
+        _Row("best value", best, [u or "" for u in col("objective_unit")]),
+        _Row("f(G)", col("reference_value"), [u or "" for u in col("objective_unit")]),
+    ]
+    for name in params:
+        rows.append(_Row(name, col(f"best.{name}"), [u or "" for u in col(f"unit.{name}")]))
+    rows += [
+        _Row("evaluations to best", [_int(v) for v in col("evaluations_to_best")], none),
+        _Row("evaluations", [_int(v) for v in col("n_evaluations")], none),
+        _Row("iteration of best", [_int(v) for v in col("iteration_of_best")], none),
+        _Row("iterations", [_int(v) for v in col("n_iterations")], none),
+        _Row("wall time", col("wall_time_s"), ["s"] * n),
+    ]
+    return rows
+
+
+def _split_unit(row: _Row) -> tuple[str, list[str]]:
+    """(shared unit, cells): a unit common to every filled cell goes to the unit column,
+    otherwise each cell carries its own."""
+    cells = [_cell(v) for v in row.values]
+    used = {u for u, c in zip(row.units, cells) if c and u}
+    if len(used) <= 1:
+        return (used.pop() if used else ""), cells
+    return "", [f"{c} {u}" if c and u else c for c, u in zip(cells, row.units)]
+
+
+def _md_table(header: list[str], rows: list[list[str]], align: list[str]) -> str:
+    sep = {"l": ":---", "r": "---:", "c": ":---:"}
+    lines = ["| " + " | ".join(h.replace("|", "\\|") for h in header) + " |",
+             "| " + " | ".join(sep[a] for a in align) + " |"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def markdown_runs(df: pd.DataFrame, params: list[str], layout: Layout = "auto") -> str:
+    """The human table of run (and paper) records; see the module docstring for the layouts."""
+    rows = _display_rows(df, params)
+    labels = [str(x) for x in df["run"].tolist()]
+    if layout == "auto":
+        layout = "runs-as-columns" if len(df) <= AUTO_COLUMNS else "runs-as-rows"
+    split = [_split_unit(r) for r in rows]
+    if layout == "runs-as-columns":
+        header = ["", "unit"] + labels
+        body = [[r.label, unit] + cells for r, (unit, cells) in zip(rows, split)]
+        return _md_table(header, body, ["l", "l"] + ["r"] * len(labels))
+    header = ["run"] + [f"{r.label} [{unit}]" if unit else r.label for r, (unit, _) in zip(rows, split)]
+    body = [[_cell(lab)] + [cells[i] for _, cells in split] for i, lab in enumerate(labels)]
+    return _md_table(header, body, ["l"] * 6 + ["r"] * (len(header) - 6))
+
+
+def markdown_groups(groups: pd.DataFrame) -> str:
+    header = ["study", "optimizer", "runs", "seeds", "best value: median", "min – max", "IQR",
+              "evaluations to best: median", "min – max", "IQR"]
+    body = []
+    for g in groups.to_dict("records"):
+        unit = g["objective_unit"] or ""
+
+        def with_unit(x: Any) -> str:
+            s = fmt_number(x)
+            return f"{s} {unit}" if s and unit else s
+
+        seeds = ", ".join("" if s is None else str(s) for s in g["seeds"])
+        body.append([
+            _cell(g["study"]), _cell(g["optimizer"]),
+            f"{g['runs']}" + (f" ({g['completed']} completed)" if g["completed"] != g["runs"] else ""),
+            seeds,
+            with_unit(g["best_value_median"]),
+            f"{fmt_number(g['best_value_min'])} – {with_unit(g['best_value_max'])}",
+            with_unit(g["best_value_iqr"]),
+            fmt_number(g["evaluations_to_best_median"]),
+            f"{fmt_number(g['evaluations_to_best_min'])} – {fmt_number(g['evaluations_to_best_max'])}",
+            fmt_number(g["evaluations_to_best_iqr"]),
+        ])
+    return _md_table(header, body, ["l", "l", "r", "l"] + ["r"] * 6)
+
+
+def to_markdown(cmp: Comparison, layout: Layout = "auto") -> str:
+    """Runs (and paper references) table, then the across-seeds table when seeds repeat."""
+    parts = []
+    title = "Comparison of runs"
+    if cmp.paper_table:
+        title += f", with the paper's {PAPER[cmp.paper_table]['title']}"
+    parts.append(f"## {title}")
+    parts.append(markdown_runs(cmp.records(), cmp.parameters, layout))
+    notes = ["best value: best design found (its penalised value if marked infeasible); "
+             "evaluations to best: evaluations up to and including the best one"]
+    if cmp.paper_table == "table3":
+        notes.append("paper LC: Table III gives µm; our LC is in 1/mm and the paper's 6.1 reads 6.1e-3 1/mm")
+    notes += cmp.notes
+    parts.append("\n".join(f"- {n}" for n in notes))
+    if not cmp.groups.empty and (cmp.groups["runs"] > 1).any():
+        parts.append("## Across seeds (per study and optimizer)")
+        parts.append(markdown_groups(cmp.groups))
+        parts.append("- median, min – max and interquartile range (q3 − q1, linear interpolation) over the seeds")
+    return "\n\n".join(parts) + "\n"
+
+
+def to_csv(cmp: Comparison) -> str:
+    """One row per run, then one per paper reference column (``source`` tells which)."""
+    buf = io.StringIO()
+    cmp.records().to_csv(buf, index=False, lineterminator="\n")
+    return buf.getvalue()
+
+
+def _records_json(df: pd.DataFrame) -> list[dict[str, Any]]:
+    out = []
+    for rec in df.to_dict("records"):
+        clean = {}
+        for k, v in rec.items():
+            if _missing(v):
+                v = None
+            elif k in INT_COLUMNS + ("runs", "completed") and v is not None:
+                v = int(v)
+            clean[k] = v
+        out.append(clean)
+    return jsonable(out)
+
+
+def to_json(cmp: Comparison) -> str:
+    data = {
+        "format": "penalopt.compare/1",
+        "paper_table": cmp.paper_table,
+        "parameters": cmp.parameters,
+        "runs": _records_json(cmp.records(include_paper=False)),
+        "groups": _records_json(cmp.groups) if not cmp.groups.empty else [],
+        "paper": _records_json(cmp.paper) if not cmp.paper.empty else [],
+    }
+    return json.dumps(data, indent=2, ensure_ascii=False) + "\n"
+
+
+def render(cmp: Comparison, fmt: Format = "markdown", layout: Layout = "auto") -> str:
+    if fmt == "markdown":
+        return to_markdown(cmp, layout)
+    if fmt == "csv":
+        return to_csv(cmp)
+    if fmt == "json":
+        return to_json(cmp)
+    raise ConfigError(f"unknown format {fmt!r}; allowed: {', '.join(FORMATS)}", field="--format")

@@ -1,0 +1,600 @@
+"""Figures of finished runs, drawn from their result files.
+
+* ``plot_convergence``: best value so far against evaluations, iterations
+  (generations) or wall time, several runs on one figure (the paper's Figure 8);
+  from history.csv.
+* ``plot_design``: the reference design G and the best design side by side
+  (Figure 7): for the Hunt platform a 3D drawing of base pivots, cranks, rods and
+  platform at the home pose (0, 0, zc) with the workspace cube; for the ejector
+  the ball and the arm at several positions over the stroke.
+* ``plot_slice``: the penalised objective along the line from G through the
+  best design and beyond, with the raw objective, the border points B' and the
+  reasons for infeasibility (Figure 3 in one dimension); or along one parameter.
+
+Only result files are read: summary.json and history.csv, plus study.yaml (the
+resolved study a run stores) to rebuild the mechanism for the drawings and the
+slice. matplotlib is imported inside the functions (the package works without
+it) and only its object-oriented API with the Agg canvas is used, so no pyplot
+state or GUI backend is touched. Every function writes a PNG (atomically) and
+returns its path.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import tempfile
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+import pandas as pd
+
+from .compare import PAPER, find_run_folders, load_summary, parameter_names, run_labels
+from .errors import ConfigError, OutputError
+from .results import HISTORY, HISTORY_COLUMNS, STUDY_COPY
+
+KINDS = ("convergence", "design", "slice", "all")
+X_AXES = {"evaluations": ("evaluations", "evaluations"),
+          "iterations": ("iteration", "iterations (simplex) / generations (GA, ES)"),
+          "time": ("wall_s", "wall time [s]")}
+DPI = 120
+
+
+# -- matplotlib and files --------------------------------------------------------------
+def _figure(width: float, height: float):
+    """A matplotlib Figure on an Agg canvas (no pyplot)."""
+    try:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+    except ImportError:  # pragma: no cover - depends on the environment
+        raise OutputError("plots need matplotlib: pip install 'penalopt[plot]'") from None
+    fig = Figure(figsize=(width, height), dpi=DPI)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig, path: Path) -> Path:
+    """Write the figure as PNG through a temporary file in the same folder, then rename."""
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"{path.parent}: cannot create the folder ({exc.strerror})") from None
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write it ({exc.strerror})") from None
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fig.savefig(fh, format="png", dpi=DPI)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    return path
+
+
+def _safe_name(label: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.+-]+", "_", label).strip("_") or "run"
+
+
+# -- reading run folders ---------------------------------------------------------------
+def read_history(folder: Path) -> pd.DataFrame:
+    """history.csv of a run folder (iteration, evaluations, best_value, wall_s)."""
+    path = Path(folder) / HISTORY
+    try:
+        df = pd.read_csv(path)
+    except FileNotFoundError:
+        raise OutputError(f"{folder}: no {HISTORY}") from None
+    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
+        raise OutputError(f"{path}: not a readable CSV ({exc})") from None
+    except pd.errors.EmptyDataError:
+        raise OutputError(f"{path}: empty (not even a header)") from None
+    missing = [c for c in HISTORY_COLUMNS if c not in df.columns]
+    if missing:
+        raise OutputError(f"{path}: missing column(s) {', '.join(missing)}")
+    for c in HISTORY_COLUMNS:
+        df[c] = pd.to_numeric(df[c], errors="coerce")
+    return df
+
+
+def load_run_study(folder: Path):
+    """The Study rebuilt from the study.yaml a run folder stores (never from the original file)."""
+    from .config import load_yaml, validate_study
+    from .study import build_study
+
+    path = Path(folder) / STUDY_COPY
+    if not path.is_file():
+        raise OutputError(f"{folder}: no {STUDY_COPY} (the resolved study a run stores)")
+    spec = validate_study(load_yaml(path), file=str(path))
+    return build_study(spec, file=str(path))
+
+
+def _best_design(study, summary: dict[str, Any], folder: Path) -> np.ndarray:
+    best = summary.get("best") or {}
+    design = best.get("design")
+    if not isinstance(design, dict) or any(n not in design for n in study.names):
+        raise OutputError(f"{folder}: the summary holds no best design")
+    x = np.array([float(design[n]) if design[n] is not None else math.nan for n in study.names])
+    if not np.isfinite(x).all():
+        raise OutputError(f"{folder}: the best design has non-finite coordinates")
+    return x
+
+
+def _fmt(x: float, digits: int = 4) -> str:
+    from .compare import fmt_number
+
+    return fmt_number(x, digits)
+
+
+# -- convergence (Figure 8) --------------------------------------------------------------
+def plot_convergence(folders: Sequence[str | Path], out: str | Path, *, x: str = "evaluations",
+                     paper: str | None = None, labels: Sequence[str] | None = None) -> Path:
+    """Best value so far per iteration/generation of each run, on one figure.
+
+    Runs are grouped by objective (one panel per objective and unit). ``x`` is
+    "evaluations", "iterations" or "time". ``paper`` ("table1"/"table3") draws
+    the paper's best values as horizontal reference lines in matching panels.
+    """
+    if x not in X_AXES:
+        raise ConfigError(f"unknown x-axis {x!r}; allowed: {', '.join(X_AXES)}", field="--x")
+    if paper is not None and paper not in PAPER:
+        raise ConfigError(f"unknown paper table {paper!r}; allowed: {', '.join(PAPER)}", field="--paper")
+    folders = [Path(f) for f in folders]
+    if not folders:
+        raise OutputError("no run folders to plot")
+    labels = list(labels) if labels is not None else run_labels(folders)
+    runs = []
+    for folder, label in zip(folders, labels):
+        summary = load_summary(folder)
+        runs.append((label, summary, read_history(folder)))
+    panels: dict[tuple[str, str], list] = {}
+    for run in runs:
+        obj = run[1]["objective"]
+        panels.setdefault((obj["name"], obj.get("unit", "")), []).append(run)
+
+    col, xlabel = X_AXES[x]
+    fig = _figure(9.0, 4.2 * len(panels) + 0.6)
+    axes = fig.subplots(len(panels), 1, squeeze=False)[:, 0]
+    for ax, ((name, unit), members) in zip(axes, panels.items()):
+        sense = members[0][1]["objective"].get("sense", "")
+        for label, summary, hist in members:
+            h = hist.dropna(subset=[col, "best_value"])
+            if h.empty:
+                ax.plot([], [], label=f"{label}: no iteration recorded")
+                continue
+            final = h["best_value"].iloc[-1]
+            tag = f"{summary.get('optimizer')}, seed {summary.get('seed')}"
+            ax.step(h[col].to_numpy(), h["best_value"].to_numpy(), where="post", lw=1.6,
+                    label=f"{label} ({tag}): {_fmt(final)} {unit}")
+        if paper is not None:
+            styles = iter([":", "--", "-."] * 3)
+            for ref in PAPER[paper]["columns"]:
+                if ref["objective"] == name:
+                    ax.axhline(ref["value"], color="0.35", lw=1.1, ls=next(styles),
+                               label=f"{ref['label']} {_fmt(ref['value'])} {unit}")
+        ax.set_ylabel(f"best {name} [{unit}]" if unit else f"best {name}")
+        ax.set_xlabel(xlabel)
+        ax.set_title(f"{name} ({'maximised' if sense == 'max' else 'minimised'}): best value so far")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize="small" if len(members) < 8 else "x-small", loc="best")
+    fig.tight_layout()
+    return _save(fig, Path(out))
+
+
+# -- design drawings (Figure 7) ----------------------------------------------------------
+def plot_design(folder: str | Path, out: str | Path, *, label: str | None = None, positions: int = 5) -> Path:
+    """G and the best design of one run side by side, drawn from its stored study."""
+    folder = Path(folder)
+    summary = load_summary(folder)
+    study = load_run_study(folder)
+    best = _best_design(study, summary, folder)
+    g = study.objective.reference.copy()
+    label = label or folder.name
+    obj = study.mechanism.objective
+    values = (float(summary.get("reference", {}).get("value") or math.nan),
+              float((summary.get("best") or {}).get("value") or math.nan))
+    feasible = bool((summary.get("best") or {}).get("feasible", True))
+    titles = [f"G (reference): {obj.name} = {_fmt(values[0])} {obj.unit}",
+              f"best of {label}: {obj.name} = {_fmt(values[1])} {obj.unit}" + ("" if feasible else " (infeasible)")]
+    name = study.mechanism.name
+    if name == "hunt":
+        fig = _draw_hunt(study, [g, best], titles)
+    elif name == "ejector":
+        fig = _draw_ejector(study, [g, best], titles, positions)
+    else:
+        raise OutputError(f"{folder}: no design drawing for the {name} mechanism")
+    fig.suptitle(f"{summary.get('study')}: initial and optimal designs ({label})", fontsize="large")
+    return _save(fig, Path(out))
+
+
+def _param_text(study, x: np.ndarray, per_line: int = 5) -> str:
+    units = study.mechanism.units
+    items = [f"{n} = {_fmt(v)} {units[n]}" for n, v in zip(study.names, x)]
+    return "\n".join(",  ".join(items[i:i + per_line]) for i in range(0, len(items), per_line))
+
+
+def hunt_home_geometry(design: np.ndarray) -> dict[str, np.ndarray]:
+    """Base pivots, crank tips, platform joints (6, 3) at the home pose (0, 0, zc), in mm.
+
+    The crank angles are the knee-out closed form at the home pose, the branch the
+    mechanism's Newton–Raphson continuation starts from.
+    """
+    from .mechanisms.hunt import HuntPlatform, leg_geometry
+
+    d = np.asarray(design, dtype=float)[None, :]
+    geom = leg_geometry(d)
+    joints = np.array([0.0, 0.0, d[0, 0]]) + geom.platform_joint  # (1, 6, 3), platform frame = world at home
+    with np.errstate(invalid="ignore", divide="ignore"):
+        phi, closable = HuntPlatform.closed_form(d, geom, joints[:, None])
+        tips = HuntPlatform.crank_tip(d, geom, phi)[0, 0]
+    return {"pivots": geom.pivot[0], "axes": geom.axis[0], "tips": tips, "joints": joints[0],
+            "closable": closable[0, 0]}
+
+
+def _ring(points: np.ndarray) -> np.ndarray:
+    """Points ordered by polar angle about the vertical axis, closed."""
+    order = np.argsort(np.arctan2(points[:, 1], points[:, 0]))
+    p = points[order]
+    return np.vstack([p, p[:1]])
+
+
+def _cube_edges(centre: np.ndarray, side: float) -> list[np.ndarray]:
+    h = side / 2
+    corners = np.array([[sx, sy, sz] for sx in (-h, h) for sy in (-h, h) for sz in (-h, h)]) + centre
+    edges = []
+    for i in range(8):
+        for j in range(i + 1, 8):
+            if np.isclose(np.abs(corners[i] - corners[j]).sum(), side):
+                edges.append(corners[[i, j]])
+    return edges
+
+
+def _draw_hunt(study, designs: list[np.ndarray], titles: list[str]):
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    fig = _figure(13.0, 7.6)
+    side = float(study.mechanism.options.get("cube_side_mm", 0.0))
+    geoms = [hunt_home_geometry(d) for d in designs]
+    pts = np.vstack([np.vstack([g["pivots"], g["joints"], np.where(np.isfinite(g["tips"]), g["tips"], 0.0)])
+                     for g in geoms])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    centre, half = (lo + hi) / 2, (hi - lo).max() / 2 * 1.05
+    legend: dict[str, Any] = {}
+    for k, (design, geom, title) in enumerate(zip(designs, geoms, titles)):
+        ax = fig.add_subplot(1, 2, k + 1, projection="3d")
+        base = _ring(geom["pivots"])
+        ax.plot(base[:, 0], base[:, 1], base[:, 2], color="black", lw=1.5, label="base (actuator pivots)")
+        plat = _ring(geom["joints"])
+        ax.plot(plat[:, 0], plat[:, 1], plat[:, 2], color="tab:green", lw=2.0, label="platform (spherical joints)")
+        ax.add_collection3d(Poly3DCollection([plat[:-1]], facecolor="tab:green", edgecolor="none", alpha=0.15))
+        axis_len = 0.25 * design[1]
+        first_open = int(np.argmin(geom["closable"])) if not geom["closable"].all() else -1
+        for i in range(6):
+            a, e, c, p = geom["pivots"][i], geom["axes"][i], geom["tips"][i], geom["joints"][i]
+            ends = np.array([a - axis_len * e, a + axis_len * e])
+            ax.plot(ends[:, 0], ends[:, 1], ends[:, 2], color="0.55", lw=1.0, label="actuator axes" if i == 0 else None)
+            if geom["closable"][i]:
+                ax.plot(*np.array([a, c]).T, color="tab:blue", lw=2.5, label="cranks (LI)" if i == 0 else None)
+                ax.plot(*np.array([c, p]).T, color="tab:orange", lw=1.8, label="rods (LS)" if i == 0 else None)
+            else:
+                ax.plot(*np.array([a, p]).T, color="tab:red", lw=1.0, ls="--",
+                        label="leg does not close at the home pose" if i == first_open else None)
+        ax.scatter(*geom["pivots"].T, color="black", s=14)
+        ax.scatter(*geom["joints"].T, color="tab:green", s=14)
+        if side > 0:
+            for j, edge in enumerate(_cube_edges(np.array([0.0, 0.0, design[0]]), side)):
+                ax.plot(*edge.T, color="tab:purple", lw=0.8, ls=":", label=f"workspace cube ({_fmt(side)} mm)" if j == 0 else None)
+        ax.set_xlim(centre[0] - half, centre[0] + half)
+        ax.set_ylim(centre[1] - half, centre[1] + half)
+        ax.set_zlim(centre[2] - half, centre[2] + half)
+        ax.set_box_aspect((1, 1, 1))
+        ax.view_init(elev=18, azim=-58)
+        ax.set_xlabel("X [mm]")
+        ax.set_ylabel("Y [mm]")
+        ax.set_zlabel("Z [mm]")
+        ax.set_title(title, fontsize="medium")
+        ax.text2D(0.5, -0.04, _param_text(study, design), transform=ax.transAxes, ha="center", va="top",
+                  fontsize="x-small", family="monospace")
+        for handle, text in zip(*ax.get_legend_handles_labels()):
+            legend.setdefault(text, handle)
+    fig.legend(list(legend.values()), list(legend.keys()), loc="lower center", ncol=4, fontsize="small", frameon=False)
+    fig.subplots_adjust(left=0.02, right=0.98, top=0.9, bottom=0.17, wspace=0.05)
+    return fig
+
+
+def ejector_positions(study, design: np.ndarray, positions: int = 5) -> dict[str, np.ndarray]:
+    """Ball centres C, arm pivot P, contacts S (cm) at ``positions`` points of the stroke.
+
+    Eq. (15): C = u(√3/2, 1/2), P = (−x, z), S = P − l(cos v, sin v), so that
+    |C − S| = R; v comes from the mechanism's own continuation along the stroke.
+    """
+    from .mechanisms.ejector import CM, SQRT3
+
+    mech = study.mechanism
+    x, z, l = (float(c) for c in design)
+    v, ju, jv, converged, _ = mech.solve_stroke(np.asarray(design, dtype=float)[None, :] * CM)
+    k = mech.stroke.size
+    idx = np.unique(np.round(np.linspace(0, k - 1, max(2, positions))).astype(int))
+    u = mech.stroke[idx] / CM
+    vv = v[0, idx]
+    ok = converged[0, idx]
+    centres = np.stack([u * SQRT3 / 2, u / 2], axis=1)
+    pivot = np.array([-x, z])
+    contacts = pivot - l * np.stack([np.cos(vv), np.sin(vv)], axis=1)
+    return {"u": u, "centres": centres, "pivot": pivot, "contacts": contacts, "ok": ok,
+            "radius": float(mech.options["ball_radius_m"]) / CM, "stroke": float(mech.options["stroke_m"]) / CM,
+            "all_converged": bool(converged[0].all())}
+
+
+def _draw_ejector(study, designs: list[np.ndarray], titles: list[str], positions: int):
+    from matplotlib.patches import Circle
+
+    fig = _figure(13.0, 7.4)
+    axes = fig.subplots(1, 2)
+    geoms = [ejector_positions(study, d, positions) for d in designs]
+    r = geoms[0]["radius"]
+    xs = np.concatenate([np.r_[g["centres"][:, 0] - r, g["centres"][:, 0] + r, g["pivot"][0], g["contacts"][g["ok"], 0]]
+                         for g in geoms])
+    ys = np.concatenate([np.r_[g["centres"][:, 1] - r, g["centres"][:, 1] + r, g["pivot"][1], g["contacts"][g["ok"], 1]]
+                         for g in geoms])
+    pad = 0.06 * max(xs.max() - xs.min(), ys.max() - ys.min())
+    xlim, ylim = (xs.min() - pad, xs.max() + pad), (ys.min() - pad, ys.max() + pad)
+    colors = ["#1f77b4", "#2a9d8f", "#c9a227", "#f4a261", "#d62728", "#9b5de5", "#6a4c93"]
+    n_hat = np.array([-0.5, math.sqrt(3) / 2])  # upward normal of the slope
+    d_hat = np.array([math.sqrt(3) / 2, 0.5])  # direction of the ball's motion
+    legend: dict[str, Any] = {}
+    for ax, design, geom, title in zip(axes, designs, geoms, titles):
+        # the ball's centre moves on the 30° line through O; the surface lies R below it
+        s = np.array([-3 * r, geom["stroke"] + 3 * r])
+        surface = s[:, None] * d_hat - r * n_hat
+        ax.plot(surface[:, 0], surface[:, 1], color="0.3", lw=2.0, label="slope (30°)")
+        path = np.array([0.0, geom["stroke"]])[:, None] * d_hat
+        ax.plot(path[:, 0], path[:, 1], color="0.6", lw=0.8, ls="--",
+                label=f"ball centre path O → L, L = {_fmt(geom['stroke'])} cm")
+        for i, (u, c, sp, ok) in enumerate(zip(geom["u"], geom["centres"], geom["contacts"], geom["ok"])):
+            color = colors[i % len(colors)]
+            ax.add_patch(Circle(c, r, fill=False, color=color, lw=1.4, alpha=0.9))
+            ax.plot(*c, marker="+", color=color, ms=6)
+            if ok:
+                ax.plot([geom["pivot"][0], sp[0]], [geom["pivot"][1], sp[1]], color=color, lw=2.6,
+                        label=f"ball and arm at u = {_fmt(u, 3)} cm")
+                ax.plot(*sp, marker="o", color=color, ms=4)
+            else:
+                ax.plot([], [], color=color, lw=2.6, ls=":", label=f"u = {_fmt(u, 3)} cm: the loop does not close")
+        ax.plot(*geom["pivot"], marker="^", color="black", ms=10, ls="none", label="arm pivot P = (−x, z), eq. 15")
+        ax.plot(0, 0, marker="x", color="black", ms=7, ls="none", label="O (ball centre at u = 0)")
+        ax.plot([], [], marker="o", color="0.3", ms=4, ls="none", label="contact S (roller on the arm tip)")
+        ax.set_xlim(*xlim)
+        ax.set_ylim(*ylim)
+        ax.set_aspect("equal")
+        ax.set_xlabel("horizontal [cm]")
+        ax.set_ylabel("vertical [cm]")
+        extra = "" if geom["all_converged"] else "\n(the loop does not close over the whole stroke)"
+        ax.set_title(title + extra, fontsize="medium")
+        ax.grid(True, alpha=0.3)
+        ax.text(0.5, -0.11, _param_text(study, design), transform=ax.transAxes, ha="center", va="top",
+                fontsize="small", family="monospace")
+        for handle, text in zip(*ax.get_legend_handles_labels()):
+            legend.setdefault(text, handle)
+    fig.legend(list(legend.values()), list(legend.keys()), loc="lower center", ncol=4, fontsize="small", frameon=False)
+    fig.subplots_adjust(left=0.06, right=0.98, top=0.88, bottom=0.25, wspace=0.15)
+    return fig
+
+
+# -- slice of the penalised objective (Figure 3) -----------------------------------------
+SAME_POINT = 1e-6  # best and G closer than this in every coordinate (in bound ranges) are the same point
+
+
+class DegenerateSlice(ConfigError):
+    """The line G → best is not defined: the best design is G."""
+
+
+def slice_designs(study, best: np.ndarray, *, t_max: float = 2.0, points: int = 121,
+                  parameter: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(coordinate, designs) of the slice.
+
+    Without ``parameter``: X = G + t(best − G), t in [0, t_max] (t = 0 is G,
+    t = 1 the best design). With ``parameter``: that parameter alone varies about
+    the best design, from lower − (t_max − 1)(best − lower) to
+    upper + (t_max − 1)(upper − best) (half the points on each side), the
+    coordinate being the parameter's value.
+    """
+    if points < 3:
+        raise ConfigError(f"must be at least 3 (got {points})", field="--points")
+    if not t_max > 0 or not math.isfinite(t_max):
+        raise ConfigError(f"must be a positive number (got {t_max})", field="--t-max")
+    g = study.objective.reference
+    if parameter is None:
+        if np.max(np.abs(best - g) / (study.upper - study.lower)) < SAME_POINT:
+            raise DegenerateSlice("the best design is G itself (to 1e-6 of the bounds), so the line G → best "
+                                  "is not defined; slice along one parameter instead", field="--parameter")
+        t = np.unique(np.r_[np.linspace(0.0, t_max, points), 1.0 if t_max >= 1 else t_max])
+        return t, g + t[:, None] * (best - g)
+    if parameter not in study.names:
+        raise ConfigError(f"unknown parameter {parameter!r}; the {study.mechanism.name} mechanism has: {', '.join(study.names)}",
+                          field="--parameter")
+    j = study.names.index(parameter)
+    lo, hi, b = study.lower[j], study.upper[j], best[j]
+    half = max(2, points // 2)
+    left = b - np.linspace(t_max, 0.0, half, endpoint=False) * (b - lo) if b > lo else np.array([])
+    right = b + np.linspace(0.0, t_max, points - len(left)) * (hi - b)
+    values = np.unique(np.r_[left, right, lo, hi])
+    if b <= lo:  # the best sits on the lower bound: look below it too
+        values = np.unique(np.r_[b - np.linspace(t_max - 1.0 if t_max > 1 else 0.5, 0.0, half) * (hi - lo), values])
+    xs = np.repeat(best[None, :], values.size, axis=0)
+    xs[:, j] = values
+    return values, xs
+
+
+def _spans(coord: np.ndarray, codes: list[str]) -> list[tuple[float, float, str]]:
+    """Contiguous runs of equal, non-empty codes as (start, end, code), edges halfway between samples."""
+    edges = np.r_[coord[0], (coord[1:] + coord[:-1]) / 2, coord[-1]]
+    out = []
+    i = 0
+    while i < len(codes):
+        if not codes[i]:
+            i += 1
+            continue
+        j = i
+        while j + 1 < len(codes) and codes[j + 1] == codes[i]:
+            j += 1
+        out.append((float(edges[i]), float(edges[j + 1]), codes[i]))
+        i = j + 1
+    return out
+
+
+def _reason_label(reason: str) -> str:
+    code, _, where = reason.partition("@")
+    return f"{code} ({where})" if code in ("below_lower", "above_upper") else code
+
+
+def plot_slice(folder: str | Path, out: str | Path, *, t_max: float = 2.0, points: int = 121,
+               parameter: str | None = None, label: str | None = None) -> Path:
+    """The penalised objective of a run's study along G → best (or along one parameter).
+
+    Upper panel: the penalised value (what the optimiser sees) and the border
+    values f(B'); lower panel: a zoom on the objective itself (the raw value,
+    solid where feasible, dotted where the loops close but a test fails), with
+    G, the best design and B' marked. Shaded bands give the reason a design is
+    infeasible.
+    """
+    folder = Path(folder)
+    summary = load_summary(folder)
+    study = load_run_study(folder)
+    best = _best_design(study, summary, folder)
+    label = label or folder.name
+    coord, xs = slice_designs(study, best, t_max=t_max, points=points, parameter=parameter)
+    batch = study.objective(xs)
+    obj = study.mechanism.objective
+    unit = obj.unit
+    g = study.objective.reference
+    f_g = study.objective.reference_value()
+    feasible = batch.feasible.astype(bool)
+    raw = batch.raw_value
+    value = batch.value
+    codes = ["" if ok else _reason_label(str(r)) for ok, r in zip(feasible, batch.reason)]
+
+    fig = _figure(10.0, 8.0)
+    ax_pen, ax_raw = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [1.0, 1.2]})
+    palette = ["tab:red", "tab:olive", "tab:purple", "tab:cyan", "tab:brown", "tab:pink", "tab:gray"]
+    colors: dict[str, str] = {}
+    for lo_, hi_, code in _spans(coord, codes):
+        first = code not in colors
+        color = colors.setdefault(code, palette[len(colors) % len(palette)])
+        for ax in (ax_pen, ax_raw):
+            ax.axvspan(lo_, hi_, color=color, alpha=0.14, lw=0,
+                       label=f"infeasible: {code}" if first and ax is ax_raw else None)
+
+    ax_pen.plot(coord, value, color="black", lw=1.6, label=f"penalised objective (slope {_fmt(study.objective.settings.slope)})")
+    if np.isfinite(batch.border_value).any():
+        ax_pen.plot(coord, np.where(feasible, np.nan, batch.border_value), color="tab:red", lw=1.0, ls="--",
+                    label="f(B'), border value used")
+    raw_ok = np.where(feasible, raw, np.nan)
+    raw_bad = np.where(~feasible & np.isfinite(raw), raw, np.nan)
+    for ax in (ax_pen, ax_raw):
+        ax.plot(coord, raw_ok, color="tab:blue", lw=2.2, label="objective (feasible)" if ax is ax_raw else None)
+        ax.plot(coord, raw_bad, color="tab:blue", lw=1.2, ls=":",
+                label="objective where the loops close but a test fails" if ax is ax_raw else None)
+
+    if parameter is None:
+        xlabel = "t, with X = G + t·(best − G)   (t = 0: G, t = 1: best design)"
+        marks = [(0.0, f_g, "G", "s"), (1.0, float(summary.get("best", {}).get("value", math.nan)), "best", "*")]
+        direction = best - g
+        with np.errstate(invalid="ignore"):
+            t_b = (batch.border - g) @ direction / float(direction @ direction)
+        ok_b = np.isfinite(t_b) & np.isfinite(batch.border_value)
+        pts = np.unique(np.round(np.c_[t_b[ok_b], batch.border_value[ok_b]], 9), axis=0)
+        if pts.size:
+            for ax in (ax_pen, ax_raw):
+                ax.plot(pts[:, 0], pts[:, 1], ls="none", marker="D", ms=7, mfc="none", mec="tab:red", mew=1.6,
+                        label="B' (border found by bisection on [G, X])" if ax is ax_raw else None)
+    else:
+        j = study.names.index(parameter)
+        xlabel = f"{parameter} [{study.mechanism.units[parameter]}]   (other parameters at the best design)"
+        marks = [(best[j], float(summary.get("best", {}).get("value", math.nan)), "best", "*")]
+        for bound in (study.lower[j], study.upper[j]):
+            for ax in (ax_pen, ax_raw):
+                ax.axvline(bound, color="0.4", lw=0.9, ls="-.", label="bounds" if bound == study.lower[j] and ax is ax_raw else None)
+    for ax in (ax_pen, ax_raw):
+        for xm, ym, name, marker in marks:
+            ax.plot([xm], [ym], ls="none", marker=marker, ms=11 if marker == "*" else 7, color="tab:green", mec="black",
+                    label=name if ax is ax_raw else None)
+
+    finite_raw = raw[np.isfinite(raw)]
+    if finite_raw.size:
+        lo_, hi_ = float(finite_raw.min()), float(finite_raw.max())
+        for _, ym, _, _ in marks:
+            if math.isfinite(ym):
+                lo_, hi_ = min(lo_, ym), max(hi_, ym)
+        pad = 0.08 * (hi_ - lo_) if hi_ > lo_ else max(abs(hi_) * 0.05, 1e-9)
+        ax_raw.set_ylim(lo_ - pad, hi_ + pad)
+    ylabel = f"{obj.name} [{unit}]" if unit else obj.name
+    ax_pen.set_ylabel(f"penalised {ylabel}")
+    ax_raw.set_ylabel(ylabel)
+    ax_raw.set_xlabel(xlabel)
+    ax_pen.set_title(f"{summary.get('study')} ({label}): penalised objective "
+                     + ("along G → best" if parameter is None else f"along {parameter}")
+                     + f", {obj.name} {'maximised' if obj.sense == 'max' else 'minimised'}", fontsize="medium")
+    ax_raw.set_title("zoom on the objective's own values", fontsize="small")
+    for ax in (ax_pen, ax_raw):
+        ax.grid(True, alpha=0.3)
+    ax_pen.legend(fontsize="x-small", loc="best")
+    ax_raw.legend(fontsize="x-small", loc="best", ncol=2)
+    fig.tight_layout()
+    return _save(fig, Path(out))
+
+
+# -- all at once -------------------------------------------------------------------------
+def plot_runs(paths: Iterable[str | Path], out_dir: str | Path, *, kind: str = "all", x: str = "evaluations",
+              paper: str | None = None, parameter: str | None = None, t_max: float = 2.0,
+              points: int = 121, notes: list[str] | None = None) -> list[Path]:
+    """Figures of the runs named by ``paths`` (run folders or folders holding them) into ``out_dir``.
+
+    convergence.png holds every run; design-<run>.png and slice-<run>.png are one
+    per run (slice-<run>-<parameter>.png along one parameter). A run whose best
+    design is G itself has no line G → best: its slice is skipped, with a line
+    appended to ``notes`` (if given; otherwise DegenerateSlice is raised), so one
+    such run does not stop the others.
+    """
+    if kind not in KINDS:
+        raise ConfigError(f"unknown kind {kind!r}; allowed: {', '.join(KINDS)}", field="--kind")
+    folders = find_run_folders(paths)
+    labels = run_labels(folders)
+    if kind in ("slice", "all"):
+        # check the slice options on every run before drawing anything
+        if points < 3:
+            raise ConfigError(f"must be at least 3 (got {points})", field="--points")
+        if not t_max > 0 or not math.isfinite(t_max):
+            raise ConfigError(f"must be a positive number (got {t_max})", field="--t-max")
+        if parameter is not None:
+            for folder in folders:
+                names = parameter_names(load_summary(folder))
+                if parameter not in names:
+                    raise ConfigError(f"unknown parameter {parameter!r} for the run in {folder}; it has: {', '.join(names)}",
+                                      field="--parameter")
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise OutputError(f"{out_dir}: exists and is not a folder")
+    written: list[Path] = []
+    if kind in ("convergence", "all"):
+        written.append(plot_convergence(folders, out_dir / "convergence.png", x=x, paper=paper, labels=labels))
+    for folder, label in zip(folders, labels):
+        name = _safe_name(label)
+        if kind in ("design", "all"):
+            written.append(plot_design(folder, out_dir / f"design-{name}.png", label=label))
+        if kind in ("slice", "all"):
+            suffix = f"-{_safe_name(parameter)}" if parameter else ""
+            try:
+                written.append(plot_slice(folder, out_dir / f"slice-{name}{suffix}.png", t_max=t_max, points=points,
+                                          parameter=parameter, label=label))
+            except DegenerateSlice as exc:
+                if notes is None:
+                    raise
+                notes.append(f"{folder}: no slice: {exc.detail}")
+    return written
