@@ -193,7 +193,7 @@ def load_summary(folder: Path) -> dict[str, Any]:
     return summary
 
 
-def _num(x: Any) -> float:
+def as_number(x: Any) -> float:
     """A JSON number (or null) as a float, NaN for anything missing."""
     if x is None or isinstance(x, bool):
         return math.nan
@@ -235,18 +235,18 @@ def run_record(folder: Path, summary: dict[str, Any], label: str) -> dict[str, A
         "status": summary.get("status"),
         "stop_reason": summary.get("stop_reason"),
         "best_feasible": best.get("feasible") if best else None,
-        "best_value": _num(best.get("value")),
-        "reference_value": _num((summary.get("reference") or {}).get("value")),
-        "evaluations_to_best": _num(summary.get("evaluations_to_best")),
-        "n_evaluations": _num(summary.get("n_evaluations")),
-        "iteration_of_best": _num(best.get("iteration")),
-        "n_iterations": _num(summary.get("n_iterations")),
-        "restarts": _num(summary.get("restarts")),
-        "model_calls": _num(summary.get("model_calls")),
-        "wall_time_s": _num(summary.get("wall_time_s")),
+        "best_value": as_number(best.get("value")),
+        "reference_value": as_number((summary.get("reference") or {}).get("value")),
+        "evaluations_to_best": as_number(summary.get("evaluations_to_best")),
+        "n_evaluations": as_number(summary.get("n_evaluations")),
+        "iteration_of_best": as_number(best.get("iteration")),
+        "n_iterations": as_number(summary.get("n_iterations")),
+        "restarts": as_number(summary.get("restarts")),
+        "model_calls": as_number(summary.get("model_calls")),
+        "wall_time_s": as_number(summary.get("wall_time_s")),
     }
     for name in parameter_names(summary):
-        rec[f"best.{name}"] = _num(design.get(name))
+        rec[f"best.{name}"] = as_number(design.get(name))
         rec[f"unit.{name}"] = units.get(name, "")
     return rec
 

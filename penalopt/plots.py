@@ -31,7 +31,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 import pandas as pd
 
-from .compare import PAPER, find_run_folders, load_summary, parameter_names, run_labels
+from .compare import PAPER, as_number, find_run_folders, fmt_number, load_summary, parameter_names, run_labels
 from .errors import ConfigError, OutputError
 from .results import HISTORY, HISTORY_COLUMNS, STUDY_COPY
 
@@ -127,8 +127,6 @@ def _best_design(study, summary: dict[str, Any], folder: Path) -> np.ndarray:
 
 
 def _fmt(x: float, digits: int = 4) -> str:
-    from .compare import fmt_number
-
     return fmt_number(x, digits)
 
 
@@ -197,8 +195,7 @@ def plot_design(folder: str | Path, out: str | Path, *, label: str | None = None
     g = study.objective.reference.copy()
     label = label or folder.name
     obj = study.mechanism.objective
-    values = (float(summary.get("reference", {}).get("value") or math.nan),
-              float((summary.get("best") or {}).get("value") or math.nan))
+    values = (as_number((summary.get("reference") or {}).get("value")), as_number((summary.get("best") or {}).get("value")))
     feasible = bool((summary.get("best") or {}).get("feasible", True))
     titles = [f"G (reference): {obj.name} = {_fmt(values[0])} {obj.unit}",
               f"best of {label}: {obj.name} = {_fmt(values[1])} {obj.unit}" + ("" if feasible else " (infeasible)")]
@@ -504,7 +501,7 @@ def plot_slice(folder: str | Path, out: str | Path, *, t_max: float = 2.0, point
 
     if parameter is None:
         xlabel = "t, with X = G + t·(best − G)   (t = 0: G, t = 1: best design)"
-        marks = [(0.0, f_g, "G", "s"), (1.0, float(summary.get("best", {}).get("value", math.nan)), "best", "*")]
+        marks = [(0.0, f_g, "G", "s"), (1.0, as_number(summary["best"].get("value")), "best", "*")]
         direction = best - g
         with np.errstate(invalid="ignore"):
             t_b = (batch.border - g) @ direction / float(direction @ direction)
@@ -517,7 +514,7 @@ def plot_slice(folder: str | Path, out: str | Path, *, t_max: float = 2.0, point
     else:
         j = study.names.index(parameter)
         xlabel = f"{parameter} [{study.mechanism.units[parameter]}]   (other parameters at the best design)"
-        marks = [(best[j], float(summary.get("best", {}).get("value", math.nan)), "best", "*")]
+        marks = [(best[j], as_number(summary["best"].get("value")), "best", "*")]
         for bound in (study.lower[j], study.upper[j]):
             for ax in (ax_pen, ax_raw):
                 ax.axvline(bound, color="0.4", lw=0.9, ls="-.", label="bounds" if bound == study.lower[j] and ax is ax_raw else None)
