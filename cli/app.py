@@ -161,6 +161,9 @@ def main() -> None:
         app()
     except BrokenPipeError:  # e.g. piping into head
         sys.exit(0)
+    except KeyboardInterrupt:  # Ctrl-C before a run started: nothing was written
+        typer.echo("penalopt: interrupted", err=True)
+        sys.exit(EXIT_INTERRUPTED)
 
 
 if __name__ == "__main__":

@@ -209,6 +209,9 @@ def run_study(study: Study, folder: Path | None = None, *, force: bool = False, 
         outcome = optimizer.run(problem, rng)
     except KeyboardInterrupt:
         status = "interrupted"
+    except OSError as exc:  # the disk filled up or went read-only under us
+        status, error = "failed", f"{type(exc).__name__}: {exc}"
+        raise OutputError(f"cannot write to {folder} ({exc.strerror or exc}); what was written before is kept") from None
     except Exception as exc:  # a bug: keep the journal, say so in the summary, re-raise
         status, error = "failed", f"{type(exc).__name__}: {exc}"
         raise
@@ -216,11 +219,15 @@ def run_study(study: Study, folder: Path | None = None, *, force: bool = False, 
         wall = time.perf_counter() - t0
         if pool is not None:
             pool.close()
-        journal.close()
         summary = build_summary(study, journal, settings, f_g, status, wall,
                                 outcome.stop_reason if outcome else (problem.stop_reason or status), error,
                                 restarts=outcome.restarts if outcome else None, iterations=problem.iteration)
-        atomic_write_json(folder / SUMMARY, summary)
+        try:
+            journal.close()
+            atomic_write_json(folder / SUMMARY, summary)
+        except OSError:
+            if status == "completed":
+                raise OutputError(f"cannot write the summary to {folder}; the journal written so far is kept") from None
     best = journal.best or {}
     result = StudyResult(folder, best.get("design", {}), best.get("value", float("nan")), bool(best.get("feasible", False)),
                          journal.n, summary["stop_reason"], wall, status, summary)

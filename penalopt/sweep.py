@@ -13,9 +13,10 @@ A sweep file::
       optimizer.name: [simplex, ga, es]
       seed: [1, 2, 3]
 
-Every point is validated (as the study it becomes) before anything runs. A
-point whose folder holds a completed summary.json is skipped on a rerun; the
-index (index.csv) is rewritten atomically after each finished point.
+Every point is validated (as the study it becomes) before anything runs. On a
+rerun, a point whose folder holds a completed summary.json is skipped and a
+point that was cut short resumes from its journal; the index (index.csv) is
+rewritten atomically after each finished point.
 """
 
 from __future__ import annotations
@@ -23,7 +24,6 @@ from __future__ import annotations
 import itertools
 import json
 import re
-import shutil
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
@@ -134,8 +134,14 @@ def run_point(base: str, overrides: list[str], folder: str) -> dict[str, Any]:
     from .config import load_study
     from .study import build_study, run_study
 
+    folder_path = Path(folder)
+    if (folder_path / "study.yaml").is_file() and (folder_path / "history.csv").is_file():
+        # a point that was cut short (crash, kill, Ctrl-C) continues from its journal
+        from .study import resume_study
+
+        return resume_study(folder_path).summary
     study = build_study(load_study(base, overrides), file=base)
-    result = run_study(study, Path(folder), force=True)
+    result = run_study(study, folder_path, force=True)
     return result.summary
 
 
@@ -178,8 +184,6 @@ def run_sweep(sweep: Sweep, *, progress: Callable[[str], None] | None = None) ->
             summaries[p.key] = _read_summary(p)
         else:
             summaries[p.key] = None
-            if p.folder.exists():
-                shutil.rmtree(p.folder)  # an unfinished point starts over
             todo.append(p)
     skipped = len(sweep.points) - len(todo)
     if skipped:

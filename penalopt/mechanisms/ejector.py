@@ -1,7 +1,7 @@
 """The planar ball ejector of section 4, modelled as a slider-crank.
 
 A ball (radius R, mass M) rolls up a slope of 30°; an arm of length l, pivoted
-at P = (x, z), pushes it at the contact point S over the stroke u ∈ [0, L].
+at P = (−x, z) (eq. 15's sign convention), pushes it at the contact point S over the stroke u ∈ [0, L].
 Independent coordinate u = |OC| (ball position), dependent coordinate v (arm
 angle). Loop closure, eq. (15):
 
