@@ -10,7 +10,9 @@ A sweep file::
     scheduler: null              # dask: address of a running scheduler; null starts a LocalCluster
     set: {optimizer.max_evaluations: 2000}   # applied to every point
     axes:                        # the cartesian product of these lists
-      optimizer.name: [simplex, ga, es]
+      optimizer:                 # a value may be a whole mapping
+        - {name: simplex, max_evaluations: 3000}
+        - {name: ga, max_generations: 50}
       seed: [1, 2, 3]
 
 Every point is validated (as the study it becomes) before anything runs. On a
@@ -70,6 +72,8 @@ class Sweep:
 def _slug(values: dict[str, Any]) -> str:
     parts = []
     for path, value in values.items():
+        if isinstance(value, dict):  # e.g. a whole optimizer mapping: named by its name
+            value = value.get("name", "-".join(f"{k}{v}" for k, v in sorted(value.items())))
         leaf = path.split(".")[-1] if path.split(".")[-1] != "name" else path.replace(".", "-")
         parts.append(f"{leaf}-{value}")
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", "_".join(parts))
