@@ -29,6 +29,9 @@ from .errors import AssemblyError
 from .mechanisms.base import Mechanism, MechanismResult
 
 
+_BIG = np.finfo(float).max
+
+
 @dataclass(frozen=True)
 class PenaltySettings:
     reference: np.ndarray  # G, in the parameters' units
@@ -77,7 +80,11 @@ class PenalisedObjective:
         """Distance of displacement rows: Euclidean, raw or per bound range."""
         if self.settings.distance == "scaled":
             delta = delta / (self.upper - self.lower)
-        return np.linalg.norm(delta, axis=-1)
+        # scaled by the largest component first: squaring 1e200 would overflow to inf
+        big = np.max(np.abs(delta), axis=-1, keepdims=True)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            unit = np.where(big > 0, delta / np.where(big > 0, big, 1.0), 0.0)
+        return np.minimum(big[..., 0] * np.linalg.norm(unit, axis=-1), np.finfo(float).max)
 
     def box_exit(self, delta: np.ndarray) -> np.ndarray:
         """Largest t ≤ 1 with G + t·delta inside the bounds, for each row of delta."""
@@ -96,7 +103,10 @@ class PenalisedObjective:
         bad = below | above | ~np.isfinite(designs)
         for i in np.flatnonzero(bad.any(axis=1)):
             j = int(np.argmax(bad[i]))
-            reason[i] = f"{'below_lower' if below[i, j] else 'above_upper'}@{names[j]}"
+            if not np.isfinite(designs[i, j]):
+                reason[i] = f"non_finite_design@{names[j]}"
+            else:
+                reason[i] = f"{'below_lower' if below[i, j] else 'above_upper'}@{names[j]}"
         return reason
 
     def assess(self, designs: np.ndarray, need_value: bool = True) -> MechanismResult:
@@ -164,7 +174,7 @@ class PenalisedObjective:
             if self.settings.extension == "discontinuous":
                 worst = self.settings.bound
                 d = self.metric(finite_x - g)
-                value[bad] = worst + self.sense * s * d
+                value[bad] = np.clip(worst + self.sense * s * d, -_BIG, _BIG)
                 distance[bad] = d
             else:
                 t, fb, steps = self._bisect(finite_x, f_g)
@@ -173,7 +183,7 @@ class PenalisedObjective:
                 border_value[bad] = fb
                 d = (1.0 - t) * self.metric(delta)
                 distance[bad] = d
-                value[bad] = fb + self.sense * s * d
+                value[bad] = np.clip(fb + self.sense * s * d, -_BIG, _BIG)  # finite, even for X near 1e308
                 calls[bad] += steps
         return EvaluationBatch(
             designs=x,
@@ -249,7 +259,7 @@ REASON_TEXT = {
     "ball_stalls": "the ball stops before the end of the stroke at {where}",
     "non_finite_value": "the model returned a non-finite objective",
     "invalid_design": "the design is not physical ({where})",
-    "non_finite_design": "the design has non-finite coordinates",
+    "non_finite_design": "the design has a non-finite coordinate ({where})",
     "model_error": "the model raised {where}",
 }
 

@@ -370,14 +370,19 @@ def evaluate_designs(designs, offsets, rotations, order, ring_starts, parent, us
                 # a ring where the loops do not all close ends the design (so does any
                 # failure when only feasibility is asked): report its first failure
                 if stopped:
+                    # as the sequential path does: report, and count iterations, up to the
+                    # first failing pose in continuation order
+                    for oi in range(0, hi):
+                        q = order[oi]
+                        total_iter[d] += iters[q]
+                        if (not conv[q]) or (not need_value and det_norm[q] < eps_det):
+                            break
                     for oi in range(0, hi):
                         q = order[oi]
                         if not (conv[q] and det_norm[q] >= eps_det):
                             fail_pose[d] = q
                             code[d] = NR_FAIL if not conv[q] else DET_FAIL
                             break
-                    for oi in range(0, hi):
-                        total_iter[d] += iters[order[oi]]
                 if stopped:
                     break
             if not stopped:

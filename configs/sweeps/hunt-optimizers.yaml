@@ -2,7 +2,7 @@
 # (3×3×3 positions × 9 orientations) so the whole sweep takes a few minutes.
 # `penalopt compare results/sweeps/hunt-optimizers` then tabulates it, grouped by optimiser.
 name: hunt-optimizers
-base: hunt.yaml
+base: ../hunt.yaml
 output: results/sweeps
 executor: local          # or: dask (with scheduler: tcp://host:8786, or none for a LocalCluster)
 workers: 2

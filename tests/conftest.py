@@ -1,0 +1,37 @@
+"""Shared pieces of the test suite: the `slow` marker, paths, and the designs the paper names."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+CONFIGS = REPO / "configs"
+
+# Ejector, Table I (cm).
+EJECTOR_G = np.array([-2.0, 12.0, 12.0])  # the paper's start point, used as G in the shipped configs
+EJECTOR_TORQUE_OPT = np.array([-1.46, 7.04, 9.57])
+EJECTOR_VELOCITY_OPT = np.array([-3.08, 6.58, 8.21])
+# the bounds of configs/ejector-*.yaml (the paper gives none)
+EJECTOR_LOWER = np.array([-10.0, 0.0, 2.0])
+EJECTOR_UPPER = np.array([10.0, 20.0, 20.0])
+
+# Hunt platform, Table II: (zc, LI, LS, RB, RP, H, alpha, beta, psi, LC).
+HUNT_G = np.array([300.0, 200.0, 200.0, 100.0, 100.0, 50.0, 10.0, 10.0, 10.0, 1e-2])
+HUNT_OPT = np.array([263.6, 220.4, 300.0, 50.0, 163.5, 10.0, 0.0, 8.0, 5.0, 6.1e-3])
+HUNT_LOWER = np.array([100.0, 50.0, 50.0, 50.0, 50.0, 10.0, 0.0, 0.0, 5.0, 1e-10])
+HUNT_UPPER = np.array([500.0, 300.0, 300.0, 200.0, 200.0, 100.0, 20.0, 50.0, 50.0, 1.0])
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line(
+        "markers",
+        "slow: takes more than ~20 s; still runs by default (deselect with -m 'not slow')",
+    )
+
+
+@pytest.fixture(scope="session")
+def configs_dir() -> Path:
+    return CONFIGS
