@@ -9,6 +9,7 @@ alone, so the records are the same for any N: only the wall time changes.
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import fields
@@ -52,8 +53,10 @@ class PoolEvaluator:
         self.objective = objective  # the local copy, for batches too small to split
         self.workers = workers
         self.min_chunk = min_chunk
+        # spawn, not fork: numba's OpenMP threads may already run in this process,
+        # and forking such a process is unsafe (the OpenMP runtime aborts the child)
         self._pool = ProcessPoolExecutor(max_workers=workers, initializer=_init_worker,
-                                         initargs=(spec_data, file, 1))
+                                         initargs=(spec_data, file, 1), mp_context=multiprocessing.get_context("spawn"))
 
     def __call__(self, designs: np.ndarray) -> EvaluationBatch:
         designs = np.atleast_2d(designs)

@@ -24,6 +24,7 @@ rewritten atomically after each finished point.
 from __future__ import annotations
 
 import itertools
+import multiprocessing
 import json
 import re
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -198,7 +199,8 @@ def run_sweep(sweep: Sweep, *, progress: Callable[[str], None] | None = None) ->
     args = [(str(sweep.base), p.overrides, str(p.folder)) for p in todo]
     by_folder = {str(p.folder): p for p in todo}
     if sweep.spec.executor == "local":
-        with ProcessPoolExecutor(max_workers=sweep.spec.workers) as pool:
+        # spawn: validating the points already ran numba's threads here (see parallel.py)
+        with ProcessPoolExecutor(max_workers=sweep.spec.workers, mp_context=multiprocessing.get_context("spawn")) as pool:
             futures = {pool.submit(run_point, *a): a[2] for a in args}
             for fut in as_completed(futures):
                 p = by_folder[futures[fut]]

@@ -1,0 +1,135 @@
+"""Scale: workers, sweeps on a process pool and on a real Dask LocalCluster, sweep resume."""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import yaml
+
+from penalopt.config import load_study
+from penalopt.study import build_study, run_study
+from penalopt.sweep import load_sweep, run_sweep
+
+CONFIGS = Path(__file__).resolve().parent.parent / "configs"
+PENALOPT = [sys.executable, "-c", "from penalopt_cli.app import main; main()"]
+
+
+def test_results_are_identical_for_one_and_two_workers(tmp_path):
+    """Each design's record depends on that design alone, so the journal cannot depend on N."""
+    folders = []
+    for workers in (1, 2):
+        spec = load_study(CONFIGS / "ejector-velocity-ga.yaml", [
+            f"workers={workers}", "optimizer.max_generations=6", "optimizer.population=40",
+            "optimizer.stall_generations=null"])
+        run_study(build_study(spec, file="x"), tmp_path / f"w{workers}")
+        folders.append(tmp_path / f"w{workers}")
+    a, b = ((f / "evaluations.csv").read_bytes() for f in folders)
+    assert a == b
+    assert len(a.splitlines()) == 6 * 40 + 1
+
+
+def test_hunt_population_is_identical_for_one_and_two_workers(tmp_path):
+    folders = []
+    for workers in (1, 2):
+        spec = load_study(CONFIGS / "hunt-es.yaml", [
+            f"workers={workers}", "optimizer.max_generations=2", "optimizer.offspring=24", "optimizer.parents=4",
+            "mechanism.options.grid=3"])
+        run_study(build_study(spec, file="x"), tmp_path / f"w{workers}")
+        folders.append(tmp_path / f"w{workers}")
+    assert (folders[0] / "evaluations.csv").read_bytes() == (folders[1] / "evaluations.csv").read_bytes()
+
+
+def _sweep_file(tmp_path: Path, executor: str, workers: int = 2, name: str = "sw") -> Path:
+    data = {
+        "name": name,
+        "base": str(CONFIGS / "ejector-torque-ga.yaml"),
+        "output": str(tmp_path / "out"),
+        "executor": executor,
+        "workers": workers,
+        "set": {"optimizer.max_generations": 8, "optimizer.population": 30, "optimizer.stall_generations": None},
+        "axes": {"seed": [1, 2], "penalty.slope": [50.0, 100.0]},
+    }
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def _index(tmp_path: Path, name: str = "sw") -> pd.DataFrame:
+    return pd.read_csv(tmp_path / "out" / name / "index.csv")
+
+
+def test_local_sweep_runs_every_point_and_a_rerun_skips_them(tmp_path):
+    sweep = load_sweep(_sweep_file(tmp_path, "local"))
+    index, ran, skipped = run_sweep(sweep)
+    assert (ran, skipped) == (4, 0)
+    df = _index(tmp_path)
+    assert len(df) == 4 and set(df["status"]) == {"completed"}
+    assert sorted(zip(df["seed"], df["penalty.slope"])) == [(1, 50.0), (1, 100.0), (2, 50.0), (2, 100.0)]
+    for _, row in df.iterrows():  # the index repeats what each point's summary says
+        summary = json.loads((Path(row["folder"]) / "summary.json").read_text())
+        assert summary["best"]["value"] == pytest.approx(row["best_value"], rel=1e-12)
+        assert summary["n_evaluations"] == row["n_evaluations"] == 8 * 30
+    stamps = {p: (Path(p) / "summary.json").stat().st_mtime_ns for p in df["folder"]}
+    _, ran, skipped = run_sweep(load_sweep(_sweep_file(tmp_path, "local")))
+    assert (ran, skipped) == (0, 4)
+    assert stamps == {p: (Path(p) / "summary.json").stat().st_mtime_ns for p in df["folder"]}
+
+
+def test_sweep_on_a_real_dask_local_cluster(tmp_path):
+    pytest.importorskip("distributed")
+    local = _sweep_file(tmp_path, "local", name="ref")
+    run_sweep(load_sweep(local))
+    sweep = load_sweep(_sweep_file(tmp_path, "dask"))
+    _, ran, _ = run_sweep(sweep)  # starts a LocalCluster: scheduler and 2 worker processes on 127.0.0.1
+    assert ran == 4
+    df = _index(tmp_path)
+    assert len(df) == 4 and set(df["status"]) == {"completed"}
+    for _, row in df.iterrows():  # the cluster's results are the local pool's, byte for byte
+        ref = tmp_path / "out" / "ref" / row["point"] / "evaluations.csv"
+        assert (Path(row["folder"]) / "evaluations.csv").read_bytes() == ref.read_bytes()
+
+
+def test_sweep_axis_naming_no_field_is_refused_before_anything_runs(tmp_path):
+    from penalopt.errors import ConfigError
+
+    path = _sweep_file(tmp_path, "local")
+    data = yaml.safe_load(path.read_text())
+    data["axes"] = {"penalty.slop": [1, 2]}
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError, match="slop"):
+        load_sweep(path)
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow
+def test_sweep_killed_at_random_moments_resumes_to_the_uninterrupted_result(tmp_path):
+    ref = load_sweep(_sweep_file(tmp_path, "local", name="ref"))
+    run_sweep(ref)
+    path = _sweep_file(tmp_path, "local", name="sw")
+    rng = random.Random(7)
+    for _ in range(3):
+        proc = subprocess.Popen(PENALOPT + ["sweep", str(path), "-q"], cwd=tmp_path, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL, start_new_session=True)
+        time.sleep(rng.uniform(1.5, 4.0))
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its pool workers, as kill -9 of the job
+        except ProcessLookupError:
+            pass
+        proc.wait()
+    done = subprocess.run(PENALOPT + ["sweep", str(path), "-q"], cwd=tmp_path, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    df = _index(tmp_path)
+    assert len(df) == 4 and set(df["status"]) == {"completed"}
+    for _, row in df.iterrows():
+        mine = Path(row["folder"]) / "evaluations.csv"
+        theirs = tmp_path / "out" / "ref" / row["point"] / "evaluations.csv"
+        assert mine.read_bytes() == theirs.read_bytes()
