@@ -22,9 +22,7 @@ returns its path.
 from __future__ import annotations
 
 import math
-import os
 import re
-import tempfile
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
@@ -33,7 +31,7 @@ import pandas as pd
 
 from .compare import PAPER, as_number, find_run_folders, fmt_number, load_summary, parameter_names, run_labels
 from .errors import ConfigError, OutputError
-from .results import HISTORY, HISTORY_COLUMNS, STUDY_COPY
+from .results import HISTORY, HISTORY_COLUMNS, STUDY_COPY, atomic_write
 
 KINDS = ("convergence", "design", "slice", "all")
 X_AXES = {"evaluations": ("evaluations", "evaluations"),
@@ -63,19 +61,9 @@ def _save(fig, path: Path) -> Path:
     except OSError as exc:
         raise OutputError(f"{path.parent}: cannot create the folder ({exc.strerror})") from None
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=DPI))
     except OSError as exc:
         raise OutputError(f"{path}: cannot write it ({exc.strerror})") from None
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fig.savefig(fh, format="png", dpi=DPI)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
     return path
 
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import platform
+import signal
+import threading
 import sys
 import time
 from dataclasses import dataclass, field
@@ -184,12 +186,16 @@ def run_study(study: Study, folder: Path | None = None, *, force: bool = False, 
 
         pool = evaluator = PoolEvaluator(study.objective, study.spec.model_dump(), study.file, study.spec.workers)
 
+    stop = _StopRequest()
+
     def cost(designs: np.ndarray) -> np.ndarray:
+        stop.check()
         batch = journal.next_replayed(designs)
         fresh = batch is None
         if fresh:
             batch = evaluator(designs)
         journal.write_batch(batch, write=fresh)
+        stop.check()  # the batch is journaled: a safe point to stop
         return batch.cost
 
     def on_iteration(rec: IterationRecord) -> None:
@@ -206,7 +212,8 @@ def run_study(study: Study, folder: Path | None = None, *, force: bool = False, 
     status, error = "completed", None
     outcome = None
     try:
-        outcome = optimizer.run(problem, rng)
+        with stop:
+            outcome = optimizer.run(problem, rng)
     except KeyboardInterrupt:
         status = "interrupted"
     except OSError as exc:  # the disk filled up or went read-only under us
@@ -234,6 +241,40 @@ def run_study(study: Study, folder: Path | None = None, *, force: bool = False, 
     if status == "interrupted":
         raise KeyboardInterrupt(result)
     return result
+
+
+class _StopRequest:
+    """Turns Ctrl-C (SIGINT) and SIGTERM into a KeyboardInterrupt raised at a safe point.
+
+    A signal arriving inside a compiled kernel must not surface there (numba turns it
+    into a SystemError); the handler only records it, and the run stops after the batch
+    in progress has been journaled. A second Ctrl-C stops at once.
+    """
+
+    def __init__(self):
+        self.requested = False
+        self._old: dict[int, Any] = {}
+
+    def _handler(self, signum, frame):
+        if self.requested and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def check(self) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._old[sig] = signal.signal(sig, self._handler)
+        return self
+
+    def __exit__(self, *exc):
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        self._old.clear()
+        return False
 
 
 def build_summary(study: Study, journal: Journal, settings: dict[str, Any], f_g: float, status: str, wall: float,

@@ -122,8 +122,9 @@ def test_resume_refuses_a_journal_of_another_study(tmp_path):
 
 def test_ctrl_c_writes_an_interrupted_summary_and_exits_130(tmp_path):
     out = tmp_path / "r"
+    long_ga = ["--set", "optimizer.max_generations=400", "--set", "optimizer.stall_generations=null"]
     proc = subprocess.Popen(PENALOPT + ["run", str(CONFIGS / "ejector-torque-ga.yaml"), "--out", str(out), "-q",
-                                        *GA_SET], cwd=tmp_path, stderr=subprocess.PIPE)
+                                        *long_ga], cwd=tmp_path, stderr=subprocess.PIPE)
     _wait_for(out / "history.csv", proc)
     time.sleep(0.3)
     proc.send_signal(signal.SIGINT)

@@ -82,6 +82,7 @@ class Mechanism:
     parameters: ClassVar[tuple[Parameter, ...]]
     objectives: ClassVar[dict[str, Objective]]
     thresholds: ClassVar[tuple[Threshold, ...]]
+    default_options: ClassVar[dict[str, Any]] = {}
 
     def __init__(self, objective: str, settings: AssemblySettings, options: dict[str, Any] | None = None):
         if objective not in self.objectives:
@@ -89,7 +90,10 @@ class Mechanism:
         self.objective = self.objectives[objective]
         self.settings = settings
         self.eps = {t.name: float(settings.eps.get(t.name, t.default)) for t in self.thresholds}
-        self.options = dict(options or {})
+        unknown = set(options or {}) - set(self.default_options)
+        if unknown:
+            raise ValueError(f"unknown option(s) {sorted(unknown)}; allowed: {sorted(self.default_options)}")
+        self.options = {**self.default_options, **(options or {})}
 
     @property
     def parameter_names(self) -> list[str]:

@@ -57,11 +57,7 @@ class PlanarEjector(Mechanism):
     }
 
     def __init__(self, objective: str, settings: AssemblySettings, options: dict[str, Any] | None = None):
-        merged = {**self.default_options, **(options or {})}
-        super().__init__(objective, settings, merged)
-        unknown = set(self.options) - set(self.default_options)
-        if unknown:
-            raise ValueError(f"unknown option(s) {sorted(unknown)}; allowed: {sorted(self.default_options)}")
+        super().__init__(objective, settings, options)
         if float(self.options["slope_deg"]) != 30.0:
             # eq. (15) hard-codes the 30° slope (√3/2, 1/2); other slopes would need the general form
             raise ValueError("slope_deg: only 30 is supported (eq. 15 is written for a 30° slope)")

@@ -166,11 +166,7 @@ class HuntPlatform(Mechanism):
     }
 
     def __init__(self, objective: str, settings: AssemblySettings, options: dict[str, Any] | None = None):
-        merged = {**self.default_options, **(options or {})}
-        super().__init__(objective, settings, merged)
-        unknown = set(self.options) - set(self.default_options)
-        if unknown:
-            raise ValueError(f"unknown option(s) {sorted(unknown)}; allowed: {sorted(self.default_options)}")
+        super().__init__(objective, settings, options)
         if self.options["solver"] not in ("newton", "closed_form"):
             raise ValueError("solver must be 'newton' or 'closed_form'")
         if self.options["kernel"] not in ("compiled", "numpy"):
