@@ -259,3 +259,30 @@ def test_a_model_that_raises_or_returns_nan_gives_a_finished_study(tmp_path, fau
         elif x > 1.0 and row["feasible"] == "false" and row["reason"] == "non_finite_value":
             assert row["raw_value"] == ""  # the model's NaN is not reported as a value either
     assert summary["best"]["feasible"] is True
+
+
+def test_a_full_disk_mid_run_gives_one_clear_error_and_keeps_the_journal(tmp_path, monkeypatch):
+    """ENOSPC while writing: an OutputError naming the folder, the rows written so far intact."""
+    import errno
+
+    from penalopt.errors import OutputError
+    from penalopt.results import Journal
+
+    calls = {"n": 0}
+    original = Journal.write_iteration
+
+    def failing(self, *args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 5:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(Journal, "write_iteration", failing)
+    study = build_study(load_study(CONFIGS / "ejector-torque.yaml"), file="x")
+    with pytest.raises(OutputError, match="No space left on device"):
+        run_study(study, tmp_path / "r")
+    with open(tmp_path / "r" / "history.csv", newline="") as fh:
+        rows = list(csv.reader(fh))
+    assert len(rows) == 1 + 4  # header and the four iterations written before the disk filled
+    summary = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert summary["status"] == "failed" and "No space" in summary["error"]
