@@ -42,5 +42,6 @@ optimizer:                         # section 5.2: (μ/ρ, λ) evolution strategy
   max_generations: 400             # the paper's best came at generation 306 of its run
   stall_generations: 50            # no better design for 50 generations
   stall_tol: 1.0e-6                # % of GDI
+  polish: false                    # true: a Nelder–Mead finish from the best design (not in the paper)
 seed: 1
 output: results

@@ -42,5 +42,6 @@ optimizer:                         # section 5.2: binary GA, the paper's setting
   include_start: true              # the start point is one individual of the first generation
   max_generations: 500             # the paper's best came at generation 407 of its run
   stall_generations: 100           # no better design for 100 generations
+  polish: false                    # true: a Nelder–Mead finish from the best design (not in the paper)
 seed: 1
 output: results

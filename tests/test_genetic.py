@@ -300,3 +300,17 @@ def test_cli_run_on_the_ejector(tmp_path):
     # one batch per generation: the iteration column counts 20 rows for each of 1..5
     assert sorted({r["iteration"] for r in rows}) == [str(i) for i in range(1, 6)]
     assert all(sum(r["iteration"] == str(i) for r in rows) == 20 for i in range(1, 6))
+
+
+def test_polish_finishes_the_hamming_cliffs_within_its_budget():
+    """polish: a simplex from the GA's best removes the binary coding's last error."""
+    plain = sphere_problem(30)
+    Genetic(GeneticOptions()).run(plain, np.random.default_rng(1))
+    polished = sphere_problem(30)
+    out = Genetic(GeneticOptions(polish=True, polish_evaluations=800)).run(polished, np.random.default_rng(1))
+    assert out.stop_reason.startswith("max_generations+polish:")
+    assert 30 * 200 < polished.n_evaluations <= 30 * 200 + 800  # the polish stays in its budget
+    # the GA part is the same run (same seed), so the polish can only improve on it; a simplex on
+    # a 4-d sphere from within 0.2 of the centre gets below 1e-8 in well under 800 evaluations
+    assert polished.best_cost <= plain.best_cost
+    assert polished.best_cost < 1e-8

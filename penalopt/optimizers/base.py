@@ -12,13 +12,21 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, ClassVar, Protocol
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict
+from pydantic import BaseModel, ConfigDict, Field
 
 
 class OptimizerOptions(BaseModel):
     """Base of each optimiser's own options (unknown keys are refused)."""
 
     model_config = ConfigDict(extra="forbid")
+
+
+class PolishOptions(OptimizerOptions):
+    """A local finish for population methods (as scipy's differential_evolution polishes)."""
+
+    polish: bool = Field(False, description="after the run, a Nelder–Mead simplex from the best design found")
+    polish_evaluations: int = Field(3000, ge=1, description="evaluation budget of the polish (within max_evaluations)")
+    polish_step: float = Field(0.02, gt=0, le=1, description="edge of the polish simplex, as a fraction of each range")
 
 
 class Termination(BaseModel):
@@ -167,3 +175,30 @@ def register(cls: type) -> type:
         raise ValueError(f"optimizer {cls.name!r} is registered twice")
     OPTIMIZERS[cls.name] = cls
     return cls
+
+
+def polish_best(problem: Problem, options: PolishOptions, rng: np.random.Generator) -> str:
+    """Run a simplex from the best design so far, on the same problem (same journal, same history).
+
+    The generation-based tests of the main run (max_generations, stall) do not apply to the
+    polish; the evaluation budget, the target and the wall time still do. Returns the
+    polish's stop reason.
+    """
+    from .simplex import Simplex, SimplexOptions
+
+    main = problem.termination
+    budget = problem.n_evaluations + options.polish_evaluations
+    if main.max_evaluations is not None:
+        budget = min(budget, main.max_evaluations)
+    if problem.best_x is None or budget <= problem.n_evaluations:
+        return problem.stop_reason or "max_evaluations"
+    problem.termination = Termination(max_evaluations=budget, target=main.target,
+                                      max_wall_seconds=main.max_wall_seconds)
+    problem.stop_reason = None
+    problem.x0 = problem.best_x.copy()
+    try:
+        Simplex(SimplexOptions(initial_step=options.polish_step, restart_step=options.polish_step / 2,
+                               restarts=2)).run(problem, rng)
+    finally:
+        problem.termination = main
+    return problem.stop_reason or "converged"

@@ -59,10 +59,10 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, model_validator
 
-from .base import OptimizerOptions, OptimizerOutcome, Problem, register
+from .base import OptimizerOptions, OptimizerOutcome, PolishOptions, Problem, polish_best, register
 
 
-class EvolutionOptions(OptimizerOptions):
+class EvolutionOptions(PolishOptions):
     parents: int = Field(20, ge=1, description="μ, parents kept each generation (section 5.2: 20)")
     offspring: int = Field(200, ge=1, description="λ, offspring made and evaluated each generation (section 5.2: 200)")
     rho: int = Field(2, ge=1, description="ρ, parents recombined into each offspring (discrete for z, mean for σ)")
@@ -180,6 +180,8 @@ class Evolution:
                 break
         if problem.stop_reason is None:  # a cut generation always ends on max_evaluations; be safe
             problem.stop_reason = "max_evaluations"
+        if o.polish and problem.stop_reason not in ("target", "max_evaluations", "max_wall_seconds"):
+            problem.stop_reason = f"{problem.stop_reason}+polish:{polish_best(problem, o, rng)}"
         return OptimizerOutcome(stop_reason=problem.stop_reason, extra={
             "generations": generations,
             "sigma": sigma.mean(axis=0).tolist(),  # mean step size per coordinate of the final parents

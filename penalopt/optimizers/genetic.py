@@ -65,10 +65,10 @@ from __future__ import annotations
 import numpy as np
 from pydantic import Field
 
-from .base import OptimizerOptions, OptimizerOutcome, Problem, register
+from .base import OptimizerOptions, OptimizerOutcome, PolishOptions, Problem, polish_best, register
 
 
-class GeneticOptions(OptimizerOptions):
+class GeneticOptions(PolishOptions):
     population: int = Field(200, ge=4, description="individuals per generation (section 5.2: 200)")
     bits: int = Field(32, ge=1, le=52, description="bits coding each parameter over its bounds (section 5.2: 32)")
     p_tournament: float = Field(0.9, ge=0, le=1,
@@ -232,5 +232,7 @@ class Genetic:
             pop = next_generation(pop, cost, o, rng)
         if problem.stop_reason is None:  # cut generation without a stop reason cannot happen, but be safe
             problem.stop_reason = "max_evaluations"
+        if o.polish and problem.stop_reason not in ("target", "max_evaluations", "max_wall_seconds"):
+            problem.stop_reason = f"{problem.stop_reason}+polish:{polish_best(problem, o, rng)}"
         return OptimizerOutcome(stop_reason=problem.stop_reason,
                                 extra={"generations": generations, "chromosome_bits": problem.dim * o.bits})
