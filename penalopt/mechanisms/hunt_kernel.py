@@ -16,9 +16,17 @@ the result to the SVD of the numpy path within 1e-9 (absolute, in %).
 from __future__ import annotations
 
 import math
+import os
 
+import numba
 import numpy as np
 from numba import njit, prange
+
+if "NUMBA_THREADING_LAYER" not in os.environ:
+    # numba's own work queue, not OpenMP: GNU OpenMP threads spin while they wait, and on a
+    # shared 2-core machine the spinning thread starves the one doing the work (a single
+    # design took 10x longer). The work queue sleeps instead. NUMBA_THREADING_LAYER overrides.
+    numba.config.THREADING_LAYER = "workqueue"
 
 # failure codes per design (first failing pose, in pose index order)
 OK, NR_FAIL, DET_FAIL = 0, 1, 2
@@ -93,7 +101,7 @@ def _sym_eig_extremes(z, d, e):
             if m == l:
                 break
             g = (d[l + 1] - d[l]) / (2.0 * e[l])
-            r = math.hypot(g, 1.0)
+            r = math.sqrt(g * g + 1.0)
             g = d[m] - d[l] + e[l] / (g + (abs(r) if g >= 0.0 else -abs(r)))
             s = 1.0
             c = 1.0
@@ -102,7 +110,7 @@ def _sym_eig_extremes(z, d, e):
             for i in range(m - 1, l - 1, -1):
                 f = s * e[i]
                 b = c * e[i]
-                r = math.hypot(f, g)
+                r = math.sqrt(f * f + g * g)
                 e[i + 1] = r
                 if r == 0.0:
                     d[i + 1] -= p
