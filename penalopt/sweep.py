@@ -24,6 +24,7 @@ rewritten atomically after each finished point.
 from __future__ import annotations
 
 import itertools
+import os
 import multiprocessing
 import json
 import re
@@ -131,11 +132,15 @@ def point_complete(point: SweepPoint) -> bool:
     return summary.get("status") == "completed"
 
 
-def run_point(base: str, overrides: list[str], folder: str) -> dict[str, Any]:
-    """Run one point as a study (in whatever process or cluster worker runs it)."""
-    import os
+def run_point(base: str, overrides: list[str], folder: str, threads: int = 1) -> dict[str, Any]:
+    """Run one point as a study (in whatever process or cluster worker runs it).
 
-    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+    ``threads`` caps the compiled kernels' threads, so that points running side by side
+    share the cores instead of fighting over them.
+    """
+    import numba
+
+    numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
     from .config import load_study
     from .study import build_study, run_study
 
@@ -196,7 +201,8 @@ def run_sweep(sweep: Sweep, *, progress: Callable[[str], None] | None = None) ->
     write_index(sweep, summaries)
     if not todo:
         return sweep.folder / "index.csv", 0, skipped
-    args = [(str(sweep.base), p.overrides, str(p.folder)) for p in todo]
+    threads = max(1, (os.cpu_count() or 1) // sweep.spec.workers)
+    args = [(str(sweep.base), p.overrides, str(p.folder), threads) for p in todo]
     by_folder = {str(p.folder): p for p in todo}
     if sweep.spec.executor == "local":
         # spawn: validating the points already ran numba's threads here (see parallel.py)
