@@ -133,3 +133,28 @@ def test_sweep_killed_at_random_moments_resumes_to_the_uninterrupted_result(tmp_
         mine = Path(row["folder"]) / "evaluations.csv"
         theirs = tmp_path / "out" / "ref" / row["point"] / "evaluations.csv"
         assert mine.read_bytes() == theirs.read_bytes()
+
+
+def test_the_hunt_kernel_can_be_called_from_several_threads():
+    """A Dask worker with several threads calls the kernel concurrently: same values, no abort."""
+    import threading
+
+    import numpy as np
+
+    from penalopt.mechanisms import AssemblySettings, HuntPlatform
+
+    mech = HuntPlatform("gdi", AssemblySettings(), {"grid": 3})
+    g = np.array([[300.0, 200.0, 200.0, 100.0, 100.0, 50.0, 10.0, 10.0, 10.0, 0.01]])
+    expected = mech.evaluate(g).raw_value[0]
+    values: list[float] = []
+
+    def work():
+        for _ in range(10):
+            values.extend(mech.evaluate(np.repeat(g, 4, axis=0)).raw_value.tolist())
+
+    threads = [threading.Thread(target=work) for _ in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(values) == 3 * 10 * 4 and set(values) == {expected}  # bit-identical in every thread

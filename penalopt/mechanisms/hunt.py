@@ -10,6 +10,7 @@ characteristic "length" of Table II is an inverse length here).
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from typing import Any
 
@@ -19,6 +20,7 @@ from ..assembly import newton_raphson
 from .base import AssemblySettings, Mechanism, MechanismResult, Objective, Parameter, Threshold
 
 PAIR_ANGLES_DEG = (0.0, 120.0, 240.0)
+_KERNEL_LOCK = threading.Lock()
 SIDES = (+1.0, -1.0)  # j = ±1, the two actuators of a pair
 
 
@@ -311,10 +313,13 @@ class HuntPlatform(Mechanism):
         # too few designs to keep every thread busy: share out the poses of each ring instead
         nthreads = numba.get_num_threads()
         pose_parallel = designs.shape[0] < nthreads
-        feasible, code, pose, iters, det_min, assembled, gdi = evaluate_designs(
-            np.ascontiguousarray(designs), ws.offsets, ws.rotations, ws.order, ring_starts, ws.parent,
-            self.options["solver"] == "newton", int(self.settings.iter_max), float(self.settings.nr_tol),
-            float(self.eps["det"]), bool(need_value), pose_parallel, nthreads)
+        # numba's work-queue threading layer aborts the process if two threads launch
+        # parallel kernels at once (e.g. a Dask worker with several threads): one at a time
+        with _KERNEL_LOCK:
+            feasible, code, pose, iters, det_min, assembled, gdi = evaluate_designs(
+                np.ascontiguousarray(designs), ws.offsets, ws.rotations, ws.order, ring_starts, ws.parent,
+                self.options["solver"] == "newton", int(self.settings.iter_max), float(self.settings.nr_tol),
+                float(self.eps["det"]), bool(need_value), pose_parallel, nthreads)
         out = MechanismResult.empty(designs.shape[0])
         out.feasible = feasible
         for i in np.flatnonzero(~feasible):
