@@ -43,7 +43,7 @@ def _history_without_wall(path: Path) -> list[list[str]]:
 
 
 def _start(args: list[str], cwd: Path) -> subprocess.Popen:
-    # a session of its own, so that SIGKILL reaches the whole job (pool workers included)
+    # a process group of its own, so that SIGKILL reaches the whole job (pool workers included)
     return subprocess.Popen(PENALOPT + args, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             start_new_session=True)
 
