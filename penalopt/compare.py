@@ -113,6 +113,7 @@ RUN_COLUMNS = [
     "objective_unit",
     "optimizer",
     "seed",
+    "variant",  # fingerprint of the settings other than seed/output/workers: repeats share it
     "status",
     "stop_reason",
     "best_feasible",
@@ -215,6 +216,18 @@ def parameter_names(summary: dict[str, Any]) -> list[str]:
     return [k for k in units if k != summary["objective"]["name"]]
 
 
+def settings_variant(summary: dict[str, Any]) -> str:
+    """A short fingerprint of the run's settings apart from the seed, the output and the workers:
+    runs that differ only by seed share it, and only such runs are grouped as repeats."""
+    import hashlib
+
+    settings = dict(summary.get("settings") or {})
+    for key in ("seed", "output", "workers"):
+        settings.pop(key, None)
+    text = json.dumps(settings, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:8]
+
+
 def run_record(folder: Path, summary: dict[str, Any], label: str) -> dict[str, Any]:
     """The flat record of one run (RUN_COLUMNS, then best.<name> and unit.<name>)."""
     obj = summary["objective"]
@@ -232,6 +245,7 @@ def run_record(folder: Path, summary: dict[str, Any], label: str) -> dict[str, A
         "objective_unit": obj.get("unit", units.get(obj.get("name"), "")),
         "optimizer": summary.get("optimizer"),
         "seed": summary.get("seed"),
+        "variant": settings_variant(summary),
         "status": summary.get("status"),
         "stop_reason": summary.get("stop_reason"),
         "best_feasible": best.get("feasible") if best else None,
@@ -366,8 +380,14 @@ def group_statistics(runs: pd.DataFrame) -> pd.DataFrame:
     rows = []
     if runs.empty:
         return pd.DataFrame()
-    for (study, optimizer), grp in runs.groupby(["study", "optimizer"], sort=False, dropna=False):
+    key = ["study", "optimizer", "variant"] if "variant" in runs else ["study", "optimizer"]
+    variants = runs.groupby(["study", "optimizer"], sort=False, dropna=False)[key[-1]].nunique()
+    for values, grp in runs.groupby(key, sort=False, dropna=False):
+        study, optimizer = values[0], values[1]
         sense = grp["sense"].iloc[0]
+        if len(key) == 3 and variants.get((study, optimizer), 1) > 1:
+            # the same study and optimiser with other settings (e.g. via --set): told apart
+            optimizer = f"{optimizer} [settings {values[2]}]"
         row: dict[str, Any] = {
             "study": study,
             "optimizer": optimizer,

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates results/paper/: the runs behind the paper's Tables I–III, their comparison tables
-# and the figures. About 30 minutes on a 2-core machine. Run from anywhere, after `pip install -e .`.
+# and the figures. About 11 minutes on a 2-core machine. Run from anywhere, after `pip install -e .`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out=results/paper
@@ -17,7 +17,7 @@ penalopt compare "$runs/ejector-torque" "$runs/ejector-velocity" --paper table1 
 penalopt compare "$runs/hunt" --paper table3 --out "$out/table2.md"
 penalopt compare "$runs/hunt" "$runs/hunt-ga" "$runs/hunt-es" "$runs/hunt-ga-polish" --paper table3 --out "$out/table3.md"
 penalopt compare "$runs"/* --format csv --out "$out/all-runs.csv"
-penalopt plot "$runs/hunt" "$runs/hunt-ga" "$runs/hunt-es" "$runs/hunt-ga-polish" --kind convergence --x iterations --paper table3 --out "$out/figures/hunt"
+penalopt plot "$runs/hunt" "$runs/hunt-ga" "$runs/hunt-es" "$runs/hunt-ga-polish" --kind convergence --x evaluations --paper table3 --out "$out/figures/hunt"
 penalopt plot "$runs/hunt" --kind design --out "$out/figures/hunt"
 penalopt plot "$runs/hunt" --kind slice --out "$out/figures/hunt"
 penalopt plot "$runs/ejector-torque" "$runs/ejector-velocity" --kind design --out "$out/figures/ejector"

@@ -21,7 +21,7 @@ HUNT_NAMES = ["zc", "LI", "LS", "RB", "RP", "H", "alpha", "beta", "psi", "LC"]
 def make_run(folder: Path, *, study="ejector-torque", optimizer="simplex", seed=1, value=0.2, evals_to_best=100,
              n_evaluations=150, iterations=80, iteration_of_best=50, wall=1.5, status="completed",
              stop_reason="converged", mechanism="ejector", objective=("max_torque", "min", "N·m"),
-             design=None, units=None, feasible=True, history=True) -> Path:
+             design=None, units=None, feasible=True, history=True, settings=None) -> Path:
     """Write a summary.json (the keys build_summary writes) and a short history.csv."""
     folder.mkdir(parents=True, exist_ok=True)
     units = dict(units or EJECTOR_UNITS)
@@ -49,7 +49,7 @@ def make_run(folder: Path, *, study="ejector-torque", optimizer="simplex", seed=
         "model_calls": 2 * n_evaluations,
         "outcomes": {"feasible": n_evaluations},
         "wall_time_s": wall,
-        "settings": {},
+        "settings": dict(settings or {}),
         "versions": {},
         "command": "penalopt run …",
     }
@@ -389,3 +389,16 @@ def test_cli_compare_out_in_missing_folder(cli, seeds, tmp_path):
     runner, app = cli
     res = runner.invoke(app, ["compare", str(seeds), "--out", str(tmp_path / "nope" / "t.md")])
     assert res.exit_code == 2 and "does not exist" in res.stderr
+
+
+def test_runs_with_other_settings_are_not_grouped_as_repeats(tmp_path):
+    """Same study, optimiser and seed but another slope: two groups of one, not one of two."""
+    a = make_run(tmp_path / "a", value=0.2, settings={"penalty": {"slope": 100.0}, "seed": 1})
+    b = make_run(tmp_path / "b", value=0.3, settings={"penalty": {"slope": 50.0}, "seed": 1})
+    c = make_run(tmp_path / "c", value=0.4, seed=2, settings={"penalty": {"slope": 50.0}, "seed": 2})
+    from penalopt.compare import compare
+
+    groups = compare([a, b, c]).groups
+    assert sorted(groups["runs"].tolist()) == [1, 2]  # b and c differ by seed only
+    two = groups[groups["runs"] == 2].iloc[0]
+    assert two["best_value_median"] == pytest.approx(0.35)

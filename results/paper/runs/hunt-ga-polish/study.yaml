@@ -1,0 +1,101 @@
+name: hunt-ga
+description: Hunt platform, GDI with the characteristic length as a parameter (Table
+  III), genetic algorithm
+mechanism:
+  name: hunt
+  objective: gdi
+  options:
+    cube_side_mm: 60.0
+    grid: 5
+    orientations_deg:
+    - -15.0
+    - 0.0
+    - 15.0
+    solver: newton
+    kernel: compiled
+    chunk_designs: 64
+parameters:
+  zc:
+    lower: 100.0
+    upper: 500.0
+    unit: mm
+  LI:
+    lower: 50.0
+    upper: 300.0
+    unit: mm
+  LS:
+    lower: 50.0
+    upper: 300.0
+    unit: mm
+  RB:
+    lower: 50.0
+    upper: 200.0
+    unit: mm
+  RP:
+    lower: 50.0
+    upper: 200.0
+    unit: mm
+  H:
+    lower: 10.0
+    upper: 100.0
+    unit: mm
+  alpha:
+    lower: 0.0
+    upper: 20.0
+    unit: deg
+  beta:
+    lower: 0.0
+    upper: 50.0
+    unit: deg
+  psi:
+    lower: 5.0
+    upper: 50.0
+    unit: deg
+  LC:
+    lower: 1.0e-10
+    upper: 1.0
+    unit: 1/mm
+start: null
+penalty:
+  G:
+    zc: 300.0
+    LI: 200.0
+    LS: 200.0
+    RB: 100.0
+    RP: 100.0
+    H: 50.0
+    alpha: 10.0
+    beta: 10.0
+    psi: 10.0
+    LC: 0.01
+  slope: 100.0
+  eps:
+    det: 0.001
+  iter_max: 20
+  nr_tol: 1.0e-10
+  extension: linear
+  bound: null
+  distance: scaled
+  bisection_tol: 1.0e-06
+  max_bisections: 60
+optimizer:
+  name: ga
+  polish: true
+  polish_evaluations: 3000
+  polish_step: 0.02
+  population: 200
+  bits: 32
+  p_tournament: 0.9
+  p_crossover: 1.0
+  p_mutation: 0.01
+  elitism: 0
+  include_start: true
+  max_evaluations: null
+  max_generations: 500
+  target: null
+  stall_generations: 100
+  stall_tol: 0.0
+  max_wall_seconds: null
+seed: 1
+output: results
+workers: 1
