@@ -307,19 +307,13 @@ class HuntPlatform(Mechanism):
         from .hunt_kernel import DET_FAIL, evaluate_designs
 
         ws = self.workspace
-        import numba
-
-        ring_starts = np.concatenate([[0], np.cumsum([len(r) for r in ws.rings])]).astype(np.int64)
-        # too few designs to keep every thread busy: share out the poses of each ring instead
-        nthreads = numba.get_num_threads()
-        pose_parallel = designs.shape[0] < nthreads
         # numba's work-queue threading layer aborts the process if two threads launch
         # parallel kernels at once (e.g. a Dask worker with several threads): one at a time
         with _KERNEL_LOCK:
             feasible, code, pose, iters, det_min, assembled, gdi = evaluate_designs(
-                np.ascontiguousarray(designs), ws.offsets, ws.rotations, ws.order, ring_starts, ws.parent,
+                np.ascontiguousarray(designs), ws.offsets, ws.rotations, ws.order, ws.parent,
                 self.options["solver"] == "newton", int(self.settings.iter_max), float(self.settings.nr_tol),
-                float(self.eps["det"]), bool(need_value), pose_parallel, nthreads)
+                float(self.eps["det"]), bool(need_value))
         out = MechanismResult.empty(designs.shape[0])
         out.feasible = feasible
         for i in np.flatnonzero(~feasible):

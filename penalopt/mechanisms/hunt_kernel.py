@@ -326,13 +326,13 @@ def _summarise(d, designs, order, conv, det_norm, inv_kappa, iters, eps_det, nee
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def evaluate_designs(designs, offsets, rotations, order, ring_starts, parent, use_newton, iter_max, tol, eps_det,
-                     need_value, pose_parallel, nthreads):
+def evaluate_designs(designs, offsets, rotations, order, parent, use_newton, iter_max, tol, eps_det, need_value):
     """Per design: (feasible, fail_code, fail_pose, nr_iterations, min det_norm, assembled, gdi %).
 
-    Threads share out the designs, or, with ``pose_parallel`` (a batch too small to
-    keep every thread busy), the poses of each continuation ring of one design.
-    Without ``need_value`` a design stops at its first failing pose (or ring).
+    Threads share out the designs. (Sharing out the poses of each continuation ring
+    of a single design was tried for the simplex's batches of one: with the work-queue
+    layer it gained nothing over one thread, so it went.) A design stops at its first
+    pose where the loops do not close, or, without ``need_value``, at any failing pose.
     """
     n = designs.shape[0]
     npose = offsets.shape[0]
@@ -349,54 +349,6 @@ def evaluate_designs(designs, offsets, rotations, order, ring_starts, parent, us
         for jj in range(2):
             theta[2 * k + jj] = math.radians(120.0 * k)
             side[2 * k + jj] = 1.0 if jj == 0 else -1.0
-    nring = ring_starts.size - 1
-    if pose_parallel:
-        for d in range(n):
-            dz = designs[d]
-            ax = np.empty((6, 3)); ux = np.empty((6, 3)); wx = np.empty((6, 3))  # noqa: E702
-            pv = np.empty((6, 3)); pj = np.empty((6, 3))  # noqa: E702
-            _geometry(dz, theta, side, ax, ux, wx, pv, pj)
-            phi = np.empty((npose, 6))
-            conv = np.zeros(npose, dtype=np.bool_)
-            det_norm = np.zeros(npose)
-            inv_kappa = np.zeros(npose)
-            iters = np.zeros(npose, dtype=np.int64)
-            stopped = False
-            for r in range(nring):
-                lo, hi = ring_starts[r], ring_starts[r + 1]
-                size = hi - lo
-                nchunk = min(nthreads, size)
-                for c in prange(nchunk):
-                    a = lo + (size * c) // nchunk
-                    z = lo + (size * (c + 1)) // nchunk
-                    _poses(a, z, order, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, phi, use_newton,
-                           iter_max, tol, eps_det, need_value, conv, det_norm, inv_kappa, iters, 0)
-                for oi in range(lo, hi):
-                    q = order[oi]
-                    if (not conv[q]) or (not need_value and det_norm[q] < eps_det):
-                        stopped = True
-                # a ring where the loops do not all close ends the design (so does any
-                # failure when only feasibility is asked): report its first failure
-                if stopped:
-                    # as the sequential path does: report, and count iterations, up to the
-                    # first failing pose in continuation order
-                    for oi in range(0, hi):
-                        q = order[oi]
-                        total_iter[d] += iters[q]
-                        if (not conv[q]) or (not need_value and det_norm[q] < eps_det):
-                            break
-                    for oi in range(0, hi):
-                        q = order[oi]
-                        if not (conv[q] and det_norm[q] >= eps_det):
-                            fail_pose[d] = q
-                            code[d] = NR_FAIL if not conv[q] else DET_FAIL
-                            break
-                if stopped:
-                    break
-            if not stopped:
-                _summarise(d, designs, order, conv, det_norm, inv_kappa, iters, eps_det, need_value,
-                           feasible, code, fail_pose, total_iter, det_min, assembled, gdi)
-        return feasible, code, fail_pose, total_iter, det_min, assembled, gdi
     for d in prange(n):
         dz = designs[d]
         ax = np.empty((6, 3)); ux = np.empty((6, 3)); wx = np.empty((6, 3))  # noqa: E702
