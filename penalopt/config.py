@@ -290,5 +290,14 @@ def split_optimizer(spec: StudySpec, *, file: str = ""):
 def load_study(path: str | Path, overrides: list[str] | None = None) -> StudySpec:
     path = Path(path)
     data = load_yaml(path)
-    data = apply_overrides(data, list(overrides or []), file=str(path))
-    return validate_study(data, file=str(path))
+    overrides = list(overrides or [])
+    data = apply_overrides(data, overrides, file=str(path))
+    try:
+        return validate_study(data, file=str(path))
+    except ConfigError as exc:
+        # a field set on the command line: say so, the file is not where the value came from
+        for text in overrides:
+            key = text.partition("=")[0].strip()
+            if exc.field and (exc.field == key or exc.field.startswith(key + ".") or key.startswith(exc.field + ".")):
+                raise ConfigError(f"{exc.detail} (from --set {text})", file=exc.file, field=exc.field) from None
+        raise

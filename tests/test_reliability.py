@@ -286,3 +286,11 @@ def test_a_full_disk_mid_run_gives_one_clear_error_and_keeps_the_journal(tmp_pat
     assert len(rows) == 1 + 4  # header and the four iterations written before the disk filled
     summary = json.loads((tmp_path / "r" / "summary.json").read_text())
     assert summary["status"] == "failed" and "No space" in summary["error"]
+
+
+def test_an_error_in_a_set_value_says_it_came_from_set(tmp_path):
+    res = CliRunner().invoke(app, ["run", str(CONFIGS / "ejector-torque.yaml"), "--out", str(tmp_path / "o"),
+                                   "--set", "penalty.slope=-3"])
+    assert res.exit_code == 2
+    assert "penalty.slope" in res.output and "(from --set penalty.slope=-3)" in res.output
+    assert not (tmp_path / "o").exists()
