@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import fields
 from typing import Any
@@ -24,6 +25,9 @@ _WORKER_OBJECTIVE = None
 
 def _init_worker(spec_data: dict[str, Any], file: str, threads: int) -> None:
     global _WORKER_OBJECTIVE
+    # Ctrl-C reaches the whole process group: the main process stops the run at a safe
+    # point (study._StopRequest); a worker dying mid-chunk would only break the pool
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     os.environ.setdefault("NUMBA_NUM_THREADS", str(threads))
     try:
         import numba
