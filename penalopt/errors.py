@@ -12,10 +12,16 @@ class ConfigError(PenaloptError):
 
     def __init__(self, message: str, *, file: str | None = None, field: str | None = None):
         self.file = file
-        self.field = field
+        self.field = _one_line(field) if field is not None else None
+        message = _one_line(message)
         self.detail = message
         where = ": ".join(part for part in (file, field) if part)
         super().__init__(f"{where}: {message}" if where else message)
+
+
+def _one_line(text: str) -> str:
+    """Control characters from user input (a key with a newline in it) escaped: one line stays one."""
+    return "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in str(text))
 
 
 class OutputError(PenaloptError):

@@ -294,3 +294,12 @@ def test_an_error_in_a_set_value_says_it_came_from_set(tmp_path):
     assert res.exit_code == 2
     assert "penalty.slope" in res.output and "(from --set penalty.slope=-3)" in res.output
     assert not (tmp_path / "o").exists()
+
+
+def test_a_key_with_a_newline_still_gives_one_line(tmp_path):
+    study = tmp_path / "s.yaml"
+    study.write_text((CONFIGS / "ejector-torque.yaml").read_text() + '"bad\\nkey": 1\n')
+    res = CliRunner().invoke(app, ["validate", str(study)])
+    assert res.exit_code == 2
+    lines = [line for line in res.output.splitlines() if line.strip()]
+    assert len(lines) == 1 and "bad\\nkey" in lines[0]  # the newline is shown escaped
