@@ -15,7 +15,7 @@ class ConfigError(PenaloptError):
         self.field = _one_line(field) if field is not None else None
         message = _one_line(message)
         self.detail = message
-        where = ": ".join(part for part in (file, field) if part)
+        where = ": ".join(part for part in (self.file, self.field) if part)
         super().__init__(f"{where}: {message}" if where else message)
 
 
