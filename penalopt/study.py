@@ -306,5 +306,5 @@ def build_summary(study: Study, journal: Journal, settings: dict[str, Any], f_g:
         "wall_time_s": wall,
         "settings": settings,
         "versions": versions(),
-        "command": " ".join(sys.argv),
+        "command": " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]) if sys.argv else "",
     }
