@@ -67,6 +67,16 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
+def _collect_legend(ax, legend: dict) -> None:
+    """Gather an axis' legend entries once each (side-by-side panels share one legend)."""
+    for handle, text in zip(*ax.get_legend_handles_labels()):
+        legend.setdefault(text, handle)
+
+
+def _figure_legend(fig, legend: dict) -> None:
+    fig.legend(list(legend.values()), list(legend.keys()), loc="lower center", ncol=4, fontsize="small", frameon=False)
+
+
 def _safe_name(label: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.+-]+", "_", label).strip("_") or "run"
 
@@ -286,9 +296,8 @@ def _draw_hunt(study, designs: list[np.ndarray], titles: list[str]):
         ax.set_title(title, fontsize="medium")
         ax.text2D(0.5, -0.04, _param_text(study, design), transform=ax.transAxes, ha="center", va="top",
                   fontsize="x-small", family="monospace")
-        for handle, text in zip(*ax.get_legend_handles_labels()):
-            legend.setdefault(text, handle)
-    fig.legend(list(legend.values()), list(legend.keys()), loc="lower center", ncol=4, fontsize="small", frameon=False)
+        _collect_legend(ax, legend)
+    _figure_legend(fig, legend)
     fig.subplots_adjust(left=0.02, right=0.98, top=0.9, bottom=0.17, wspace=0.05)
     return fig
 
@@ -365,9 +374,8 @@ def _draw_ejector(study, designs: list[np.ndarray], titles: list[str], positions
         ax.grid(True, alpha=0.3)
         ax.text(0.5, -0.11, _param_text(study, design), transform=ax.transAxes, ha="center", va="top",
                 fontsize="small", family="monospace")
-        for handle, text in zip(*ax.get_legend_handles_labels()):
-            legend.setdefault(text, handle)
-    fig.legend(list(legend.values()), list(legend.keys()), loc="lower center", ncol=4, fontsize="small", frameon=False)
+        _collect_legend(ax, legend)
+    _figure_legend(fig, legend)
     fig.subplots_adjust(left=0.06, right=0.98, top=0.88, bottom=0.25, wspace=0.15)
     return fig
 
