@@ -462,19 +462,33 @@ def evaluation_columns(names: Iterable[str]) -> list[str]:
     return [c.header for c in evaluation_spec(names)]
 
 
+def _fmt_float(f: float) -> str:
+    return "" if f != f else repr(f)  # NaN: an empty cell; ±inf and finite floats by repr
+
+
+_FORMAT = {"float": _fmt_float, "int": str, "bool": lambda b: "true" if b else "false", "str": str}
+
+
 def batch_rows(batch: EvaluationBatch, spec: list[Column], first: int, batch_no: int, iteration: int,
                reference: int | None = None) -> list[list[str]]:
-    """The CSV rows of a batch: values formatted so that reading them back gives the same floats."""
+    """The CSV rows of a batch: values formatted so that reading them back gives the same floats.
+
+    (The same cells as ``_fmt`` of each value, formatted column by column from plain Python
+    values: this runs once per evaluation, and the simplex's batches are of one.)"""
     book = {"evaluation": None, "batch": batch_no, "iteration": iteration, "reference": reference}
+    n = len(batch)
+    plain: dict[str, list] = {}
     cols = []
     for c in spec:
         if c.field is None:
-            cols.append([str(first + i) for i in range(len(batch))] if c.header == "evaluation"
-                        else [str(book[c.header])] * len(batch))
+            cols.append([str(first + i) for i in range(n)] if c.header == "evaluation" else [str(book[c.header])] * n)
             continue
-        data = getattr(batch, c.field)
-        data = data[:, c.index] if c.index is not None else data
-        cols.append([x if c.kind == "str" else _fmt(x) for x in (data.tolist() if c.kind != "str" else data)])
+        if c.field not in plain:
+            data = getattr(batch, c.field)
+            plain[c.field] = list(data) if c.kind == "str" else data.tolist()
+        data = plain[c.field]
+        fmt = _FORMAT[c.kind]
+        cols.append([fmt(row[c.index]) for row in data] if c.index is not None else [fmt(x) for x in data])
     return [list(r) for r in zip(*cols)]
 
 

@@ -414,3 +414,40 @@ def test_feasibility_alone_matches_the_full_evaluation(kernel):
     np.testing.assert_array_equal(quick.feasible, full_eval.feasible)
     assert full_eval.feasible.any() and not full_eval.feasible.all()
     np.testing.assert_array_equal(quick.reason == "", full_eval.reason == "")
+
+
+@pytest.mark.parametrize("parts", [2, 3])
+def test_one_design_shared_among_threads_gives_the_sequential_sweep_bit_for_bit(full, parts):
+    """evaluate_design_split (a single design's poses shared among threads) against the
+    sequential kernel: every output equal bit for bit (same arithmetic per pose, verdict at the
+    first failing pose in the global order), with and without the value and the probe."""
+    from penalopt.mechanisms import hunt_kernel as hk
+
+    ws = full.workspace
+    rng = np.random.default_rng(5)
+    near = HUNT_G + rng.normal(0.0, 0.06, (25, 10)) * (HUNT_UPPER - HUNT_LOWER)
+    x = np.clip(np.vstack([HUNT_G, near, rng.uniform(HUNT_LOWER, HUNT_UPPER, (25, 10))]), HUNT_LOWER, HUNT_UPPER)
+    split, lengths = hk.split_orders(ws.order, ws.parent, parts)
+    # every pose but home in exactly one part, after its parent (home or the same part)
+    members = split[split >= 0]
+    assert sorted(members.tolist()) == sorted(ws.order[1:].tolist()) and lengths.sum() == len(ws.order) - 1
+    home = ws.order[0]
+    for k in range(parts):
+        row = split[k, : lengths[k]].tolist()
+        seen = {home}
+        for q in row:
+            assert ws.parent[q] in seen
+            seen.add(q)
+    checked_fail = 0
+    for need_value in (True, False):
+        probe = full.evaluate(x, need_value=False).fail_index if not need_value else np.full(len(x), -1)
+        ref = hk.evaluate_designs(x, ws.offsets, ws.rotations, ws.order, ws.parent, True, 20, 1e-10, 1e-3,
+                                  need_value, probe)
+        for i in range(len(x)):
+            got = hk.evaluate_design_split(x[i : i + 1], ws.offsets, ws.rotations, ws.order, ws.parent, split,
+                                           lengths, True, 20, 1e-10, 1e-3, need_value, probe[i : i + 1])
+            for a, b in zip(ref, got):
+                np.testing.assert_array_equal(a[i : i + 1], b)
+        checked_fail += int((~ref[0]).sum())
+        assert ref[0].sum() >= 10
+    assert checked_fail >= 20  # failing designs, whose verdict and counts depend on where the sweep stops

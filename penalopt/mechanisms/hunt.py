@@ -314,33 +314,49 @@ class HuntPlatform(Mechanism):
         return out
 
     def _evaluate_compiled(self, designs: np.ndarray, need_value: bool, probe: np.ndarray | None = None) -> MechanismResult:
-        from .hunt_kernel import DET_FAIL, evaluate_designs
+        import numba
+
+        from .hunt_kernel import DET_FAIL, evaluate_design_split, evaluate_designs
 
         ws = self.workspace
         n = designs.shape[0]
         probe = np.full(n, -1, dtype=np.int64) if probe is None else np.asarray(probe, dtype=np.int64).reshape(n)
+        common = (self.options["solver"] == "newton", int(self.settings.iter_max), float(self.settings.nr_tol),
+                  float(self.eps["det"]), bool(need_value), np.ascontiguousarray(probe))
         # numba's work-queue threading layer aborts the process if two threads launch
         # parallel kernels at once (e.g. a Dask worker with several threads): one at a time
         with _KERNEL_LOCK:
-            feasible, code, pose, iters, det_min, assembled, gdi, margin = evaluate_designs(
-                np.ascontiguousarray(designs), ws.offsets, ws.rotations, ws.order, ws.parent,
-                self.options["solver"] == "newton", int(self.settings.iter_max), float(self.settings.nr_tol),
-                float(self.eps["det"]), bool(need_value), np.ascontiguousarray(probe))
-        out = MechanismResult.empty(designs.shape[0])
-        out.feasible = feasible
+            threads = numba.get_num_threads()
+            if n == 1 and threads > 1:
+                # one design (the simplex's trial points, a border search's steps): its poses are
+                # shared among the threads instead, with the same outputs bit for bit
+                split, split_len = self._split_orders(threads)
+                feasible, code, pose, iters, det_min, assembled, gdi, margin = evaluate_design_split(
+                    np.ascontiguousarray(designs), ws.offsets, ws.rotations, ws.order, ws.parent, split, split_len,
+                    *common)
+            else:
+                feasible, code, pose, iters, det_min, assembled, gdi, margin = evaluate_designs(
+                    np.ascontiguousarray(designs), ws.offsets, ws.rotations, ws.order, ws.parent, *common)
+        reason = np.full(n, "", dtype=object)
         for i in np.flatnonzero(~feasible):
             if pose[i] < 0:
-                out.reason[i] = "non_finite_design"
+                reason[i] = "non_finite_design"
             else:
                 name = "det_jv_below_eps" if code[i] == DET_FAIL else "nr_not_converged"
-                out.reason[i] = f"{name}@{ws.labels[pose[i]]}"
-        out.raw_value = np.where(assembled, gdi, np.nan)
-        out.value = np.where(feasible, gdi, np.nan)
-        out.nr_iterations = iters
-        out.conditioning = det_min
-        out.margin = margin
-        out.fail_index = pose
-        return out
+                reason[i] = f"{name}@{ws.labels[pose[i]]}"
+        # the kernel leaves gdi NaN where the loops do not close, and an unassembled design is infeasible
+        return MechanismResult(feasible=feasible, value=np.where(feasible, gdi, np.nan),
+                               raw_value=np.where(assembled, gdi, np.nan), reason=reason, nr_iterations=iters,
+                               conditioning=det_min, margin=margin, fail_index=pose)
+
+    def _split_orders(self, parts: int) -> tuple[np.ndarray, np.ndarray]:
+        """The workspace's poses shared among ``parts`` threads (hunt_kernel.split_orders), cached."""
+        from .hunt_kernel import split_orders
+
+        cache = self.__dict__.setdefault("_split_cache", {})
+        if parts not in cache:
+            cache[parts] = split_orders(self.workspace.order, self.workspace.parent, parts)
+        return cache[parts]
 
     def _evaluate_chunk(self, designs: np.ndarray, out: MechanismResult, sl: slice, need_value: bool = True) -> None:
         ws = self.workspace

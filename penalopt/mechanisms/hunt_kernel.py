@@ -4,8 +4,11 @@ The same algorithm as the numpy path of hunt.py (Newton–Raphson continued from
 the home pose ring by ring, the knee-out closed form as its seed, the
 normalised |det J_v| test, κ of the normalised inverse Jacobian), fused into one
 loop per design so that no (designs × poses × legs × 3) temporaries are built.
-Designs run in parallel threads (numba prange); each design's arithmetic is
-independent of the others, so results do not depend on the thread count.
+Designs run in parallel threads (numba prange); a single design (the simplex's
+trial points, a border search's steps) has its poses shared among the threads
+instead, whole subtrees of the continuation tree each (evaluate_design_split).
+Each pose's arithmetic is the same either way, so results do not depend on the
+thread count, bit for bit.
 
 κ comes from the eigenvalues of the symmetric 6×6 matrix M Mᵀ (Householder
 tridiagonalisation and implicit QL): κ = sqrt(λ_max/λ_min). Squaring loses digits only where κ is
@@ -318,12 +321,14 @@ def _pose(q, home, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, cphi, sph
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _poses(lo, hi, order, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, cphi, sphi, use_newton, iter_max, tol,
-           eps_det, need_value, conv, det_norm, inv_kappa, iters, cf_margin, stop_early):
+def _poses(lo, hi, order, home, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, cphi, sphi, use_newton, iter_max,
+           tol, eps_det, need_value, conv, det_norm, inv_kappa, iters, cf_margin, stop_early):
     """Poses order[lo:hi] in sequence, with private work arrays; returns the index where it stopped.
 
-    stop_early: 0 never, 1 at a pose where the loops do not close (the design then has no
-    objective value), 2 at any failing pose (feasibility is all that is asked).
+    ``home`` is the home pose (solved from the closed form; every other pose from its parent's
+    solution, which must already be in cphi/sphi). stop_early: 0 never, 1 at a pose where the
+    loops do not close (the design then has no objective value), 2 at any failing pose
+    (feasibility is all that is asked).
     """
     m = np.empty((6, 6))
     b = np.empty((6, 6))
@@ -334,7 +339,7 @@ def _poses(lo, hi, order, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, cp
     tr = np.empty(6)
     for oi in range(lo, hi):
         q = order[oi]
-        _pose(q, oi == 0, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, cphi, sphi, use_newton, iter_max, tol,
+        _pose(q, q == home, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, cphi, sphi, use_newton, iter_max, tol,
               need_value, conv, det_norm, inv_kappa, iters, cf_margin, m, b, wd, we, sv, rv, tr)
         if (stop_early == 1 and not conv[q]) or (stop_early == 2 and not (conv[q] and det_norm[q] >= eps_det)):
             return oi + 1
@@ -418,15 +423,84 @@ def _summarise(d, designs, order, conv, det_norm, inv_kappa, iters, eps_det, nee
             gdi[d] = 100.0 * acc / npose
 
 
+@njit(cache=True, nogil=True, error_model="numpy")
+def _design_arrays(dz, npose):
+    """One design's leg geometry (see _geometry) and its per-pose work arrays."""
+    theta = np.empty(6)  # base angle θ_i and side j = ±1 of each actuator: three pairs, 120° apart
+    side = np.empty(6)
+    for k in range(3):
+        for jj in range(2):
+            theta[2 * k + jj] = math.radians(120.0 * k)
+            side[2 * k + jj] = 1.0 if jj == 0 else -1.0
+    ax = np.empty((6, 3)); ux = np.empty((6, 3)); wx = np.empty((6, 3))  # noqa: E702
+    pv = np.empty((6, 3)); pj = np.empty((6, 3))  # noqa: E702
+    _geometry(dz, theta, side, ax, ux, wx, pv, pj)
+    return (ax, ux, wx, pv, pj, np.empty((npose, 6)), np.empty((npose, 6)), np.zeros(npose, dtype=np.bool_),
+            np.zeros(npose), np.zeros(npose), np.zeros(npose, dtype=np.int64), np.zeros(npose))
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _outputs(n):
+    feasible = np.zeros(n, dtype=np.bool_)
+    assembled = np.zeros(n, dtype=np.bool_)
+    code = np.zeros(n, dtype=np.int64)
+    fail_pose = np.full(n, -1, dtype=np.int64)
+    total_iter = np.zeros(n, dtype=np.int64)
+    det_min = np.full(n, np.nan)
+    gdi = np.full(n, np.nan)
+    margin = np.full(n, np.nan)
+    return feasible, code, fail_pose, total_iter, det_min, assembled, gdi, margin
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _probe_first(d, pr, home, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, cphi, sphi, use_newton, iter_max,
+                 tol, eps_det, conv, det_norm, inv_kappa, iters, cf_margin, code, fail_pose, total_iter, margin):
+    """Pose ``pr`` first, continued along its own chain of parents from home; True if it fails
+    (the design's outputs are then written and nothing else needs solving)."""
+    npose = offsets.shape[0]
+    chain = np.empty(npose, dtype=np.int64)
+    depth = 0
+    q = pr
+    while q != home and depth < npose:
+        chain[depth] = q
+        depth += 1
+        q = parent[q]
+    chain[depth] = home
+    path = chain[: depth + 1][::-1].copy()
+    done = _poses(0, depth + 1, path, home, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, cphi, sphi,
+                  use_newton, iter_max, tol, eps_det, False, conv, det_norm, inv_kappa, iters, cf_margin, 2)
+    if done <= depth or not (conv[pr] and det_norm[pr] >= eps_det):
+        q = path[done - 1]
+        fail_pose[d] = q
+        code[d] = NR_FAIL if not conv[q] else DET_FAIL
+        margin[d] = _margin_of(_closed_form_margin(dz, ux, wx, pv, pj, offsets, rotations), eps_det)
+        for oi in range(done):
+            total_iter[d] += iters[path[oi]]
+        return True
+    return False
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _stopped(d, done, order, dz, ux, wx, pv, pj, offsets, rotations, conv, det_norm, iters, eps_det,
+             code, fail_pose, total_iter, margin):
+    """Outputs of a design whose sweep stopped at order[done − 1], a failing pose: infeasible."""
+    for oi in range(done):
+        q = order[oi]
+        total_iter[d] += iters[q]
+        if fail_pose[d] < 0 and not (conv[q] and det_norm[q] >= eps_det):
+            fail_pose[d] = q
+            code[d] = NR_FAIL if not conv[q] else DET_FAIL
+    margin[d] = _margin_of(_closed_form_margin(dz, ux, wx, pv, pj, offsets, rotations), eps_det)
+
+
 @njit(parallel=True, cache=True, error_model="numpy")
 def evaluate_designs(designs, offsets, rotations, order, parent, use_newton, iter_max, tol, eps_det, need_value,
                      probe):
     """Per design: (feasible, fail_code, fail_pose, nr_iterations, min det_norm, assembled, gdi %, margin).
 
-    Threads share out the designs. (Sharing out the poses of each continuation ring
-    of a single design was tried for the simplex's batches of one: with the work-queue
-    layer it gained nothing over one thread, so it went.) A design stops at its first
-    pose where the loops do not close, or, without ``need_value``, at any failing pose.
+    Threads share out the designs (a single design goes to ``evaluate_design_split``
+    instead). A design stops at its first pose where the loops do not close, or,
+    without ``need_value``, at any failing pose.
 
     ``probe[d] ≥ 0`` (feasibility only): pose probe[d] is tested first, continued along its
     own chain of parents from the home pose (the same Newton–Raphson path, hence the same
@@ -437,67 +511,117 @@ def evaluate_designs(designs, offsets, rotations, order, parent, use_newton, ite
     """
     n = designs.shape[0]
     npose = offsets.shape[0]
-    feasible = np.zeros(n, dtype=np.bool_)
-    assembled = np.zeros(n, dtype=np.bool_)
-    code = np.zeros(n, dtype=np.int64)
-    fail_pose = np.full(n, -1, dtype=np.int64)
-    total_iter = np.zeros(n, dtype=np.int64)
-    det_min = np.full(n, np.nan)
-    gdi = np.full(n, np.nan)
-    margin = np.full(n, np.nan)
-    theta = np.empty(6)
-    side = np.empty(6)
-    for k in range(3):
-        for jj in range(2):
-            theta[2 * k + jj] = math.radians(120.0 * k)
-            side[2 * k + jj] = 1.0 if jj == 0 else -1.0
+    feasible, code, fail_pose, total_iter, det_min, assembled, gdi, margin = _outputs(n)
     home = order[0]
     for d in prange(n):
         dz = designs[d]
-        ax = np.empty((6, 3)); ux = np.empty((6, 3)); wx = np.empty((6, 3))  # noqa: E702
-        pv = np.empty((6, 3)); pj = np.empty((6, 3))  # noqa: E702
-        _geometry(dz, theta, side, ax, ux, wx, pv, pj)
-        cphi = np.empty((npose, 6))
-        sphi = np.empty((npose, 6))
-        conv = np.zeros(npose, dtype=np.bool_)
-        det_norm = np.zeros(npose)
-        inv_kappa = np.zeros(npose)
-        iters = np.zeros(npose, dtype=np.int64)
-        cf_margin = np.zeros(npose)
+        ax, ux, wx, pv, pj, cphi, sphi, conv, det_norm, inv_kappa, iters, cf_margin = _design_arrays(dz, npose)
         pr = probe[d]
         if not need_value and pr >= 0 and pr < npose:
-            chain = np.empty(npose, dtype=np.int64)
-            depth = 0
-            q = pr
-            while q != home and depth < npose:
-                chain[depth] = q
-                depth += 1
-                q = parent[q]
-            chain[depth] = home
-            path = chain[: depth + 1][::-1].copy()
-            done = _poses(0, depth + 1, path, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, cphi, sphi,
-                          use_newton, iter_max, tol, eps_det, False, conv, det_norm, inv_kappa, iters, cf_margin, 2)
-            if done <= depth or not (conv[pr] and det_norm[pr] >= eps_det):
-                q = path[done - 1]
-                fail_pose[d] = q
-                code[d] = NR_FAIL if not conv[q] else DET_FAIL
-                margin[d] = _margin_of(_closed_form_margin(dz, ux, wx, pv, pj, offsets, rotations), eps_det)
-                for oi in range(done):
-                    total_iter[d] += iters[path[oi]]
+            if _probe_first(d, pr, home, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, cphi, sphi, use_newton,
+                            iter_max, tol, eps_det, conv, det_norm, inv_kappa, iters, cf_margin, code, fail_pose,
+                            total_iter, margin):
                 continue
-        done = _poses(0, npose, order, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, cphi, sphi, use_newton,
-                      iter_max, tol, eps_det, need_value, conv, det_norm, inv_kappa, iters, cf_margin,
+        done = _poses(0, npose, order, home, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, cphi, sphi,
+                      use_newton, iter_max, tol, eps_det, need_value, conv, det_norm, inv_kappa, iters, cf_margin,
                       1 if need_value else 2)
         if done < npose:
-            # stopped early at a failing pose: infeasible, nothing more is needed
-            for oi in range(done):
-                q = order[oi]
-                total_iter[d] += iters[q]
-                if fail_pose[d] < 0 and not (conv[q] and det_norm[q] >= eps_det):
-                    fail_pose[d] = q
-                    code[d] = NR_FAIL if not conv[q] else DET_FAIL
-            margin[d] = _margin_of(_closed_form_margin(dz, ux, wx, pv, pj, offsets, rotations), eps_det)
+            _stopped(d, done, order, dz, ux, wx, pv, pj, offsets, rotations, conv, det_norm, iters, eps_det,
+                     code, fail_pose, total_iter, margin)
             continue
         _summarise(d, designs, order, conv, det_norm, inv_kappa, iters, eps_det, need_value,
                    feasible, code, fail_pose, total_iter, det_min, assembled, gdi, margin, cf_margin)
     return feasible, code, fail_pose, total_iter, det_min, assembled, gdi, margin
+
+
+def split_orders(order: np.ndarray, parent: np.ndarray, parts: int) -> tuple[np.ndarray, np.ndarray]:
+    """Share the poses after home among ``parts`` threads, whole subtrees of the continuation tree each.
+
+    Every pose but home descends from one child of home; a thread takes whole child subtrees
+    (largest first, to the least loaded thread), so that each pose's parent is solved before it
+    in the same thread, or is home. Returns (orders (parts, L), lengths (parts,)): each row the
+    thread's poses in the global order, padded with −1.
+    """
+    home = int(order[0])
+    npose = order.size
+    root = np.empty(npose, dtype=np.int64)  # the child of home each pose descends from
+    root[home] = -1
+    for q in order[1:]:
+        p = int(parent[q])
+        root[q] = q if p == home else root[p]
+    subtrees = [int(r) for r in order[1:] if root[r] == r]
+    size = {r: 0 for r in subtrees}
+    for q in order[1:]:
+        size[int(root[q])] += 1
+    load = [0] * parts
+    owner = {}
+    for r in sorted(subtrees, key=lambda r: (-size[r], r)):
+        k = min(range(parts), key=lambda i: (load[i], i))
+        owner[r] = k
+        load[k] += size[r]
+    rows = [[int(q) for q in order[1:] if owner[int(root[q])] == k] for k in range(parts)]
+    width = max(1, max(len(r) for r in rows))
+    orders = np.full((parts, width), -1, dtype=np.int64)
+    for k, r in enumerate(rows):
+        orders[k, : len(r)] = r
+    return orders, np.array([len(r) for r in rows], dtype=np.int64)
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
+def evaluate_design_split(designs, offsets, rotations, order, parent, split, split_len, use_newton, iter_max, tol,
+                          eps_det, need_value, probe):
+    """``evaluate_designs`` for a single design, its poses shared among threads (``split_orders``).
+
+    The home pose is solved first; then each thread sweeps its own subtrees of the continuation
+    tree, in the global order, and stops at its own first failing pose. Every pose is computed
+    exactly as in the sequential sweep (from the same parent solution), and the design's verdict
+    is taken at the first failing pose in the global order (the least of the threads' stops: each
+    thread has solved all its poses before its stop), with the iteration count summed over the
+    poses the sequential sweep would have solved. So the outputs are bit for bit those of
+    ``evaluate_designs``, whatever the number of threads.
+    """
+    npose = offsets.shape[0]
+    feasible, code, fail_pose, total_iter, det_min, assembled, gdi, margin = _outputs(1)
+    home = order[0]
+    dz = designs[0]
+    ax, ux, wx, pv, pj, cphi, sphi, conv, det_norm, inv_kappa, iters, cf_margin = _design_arrays(dz, npose)
+    stop_mode = 1 if need_value else 2
+    pr = probe[0]
+    if not need_value and pr >= 0 and pr < npose:
+        if _probe_first(0, pr, home, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, cphi, sphi, use_newton,
+                        iter_max, tol, eps_det, conv, det_norm, inv_kappa, iters, cf_margin, code, fail_pose,
+                        total_iter, margin):
+            return feasible, code, fail_pose, total_iter, det_min, assembled, gdi, margin
+    _poses(0, 1, order, home, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, cphi, sphi, use_newton,
+           iter_max, tol, eps_det, need_value, conv, det_norm, inv_kappa, iters, cf_margin, stop_mode)
+    done = 1
+    if not _fails(home, conv, det_norm, eps_det, stop_mode):
+        position = np.empty(npose, dtype=np.int64)  # of each pose in the global order
+        for oi in range(npose):
+            position[order[oi]] = oi
+        parts = split.shape[0]
+        stops = np.full(parts, npose, dtype=np.int64)
+        for k in prange(parts):
+            m = split_len[k]
+            got = _poses(0, m, split[k], home, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, cphi, sphi,
+                         use_newton, iter_max, tol, eps_det, need_value, conv, det_norm, inv_kappa, iters, cf_margin,
+                         stop_mode)
+            if got < m or (got == m and m > 0 and _fails(split[k, m - 1], conv, det_norm, eps_det, stop_mode)):
+                stops[k] = position[split[k, got - 1]] + 1
+        done = npose
+        for k in range(parts):
+            if stops[k] < done:
+                done = stops[k]
+    if done < npose:
+        _stopped(0, done, order, dz, ux, wx, pv, pj, offsets, rotations, conv, det_norm, iters, eps_det,
+                 code, fail_pose, total_iter, margin)
+    else:
+        _summarise(0, designs, order, conv, det_norm, inv_kappa, iters, eps_det, need_value,
+                   feasible, code, fail_pose, total_iter, det_min, assembled, gdi, margin, cf_margin)
+    return feasible, code, fail_pose, total_iter, det_min, assembled, gdi, margin
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _fails(q, conv, det_norm, eps_det, stop_mode):
+    """Whether pose q stops a sweep in this mode (see _poses)."""
+    return (stop_mode == 1 and not conv[q]) or (stop_mode == 2 and not (conv[q] and det_norm[q] >= eps_det))
