@@ -40,14 +40,16 @@ def _cross(a0, a1, a2, b0, b1, b2):
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
-def _sym_eig_extremes(z, d, e):
-    """(λ_min, λ_max) of a symmetric 6×6 matrix (z is overwritten; d, e are work arrays).
+_EPS = 2.220446049250313e-16  # machine epsilon (spacing of doubles at 1)
+_EPS2 = 0.25 * _EPS * _EPS  # the square of the unit round-off, as LAPACK's dsterf
+_SAFMIN = 2.2250738585072014e-308
 
-    Householder reduction to tridiagonal form, then the implicit QL iteration,
-    eigenvalues only (the classic tred2/tqli pair): about a thousand flops,
-    several times fewer than Jacobi rotations for the same backward stability.
-    """
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _tridiagonalise(z, d, e):
+    """Householder reduction of the symmetric 6×6 z (overwritten) to tridiagonal form:
+    diagonal d[0:6], sub-diagonal e[0:5] (e[5] = 0); eigenvalues only (tred2 without the
+    accumulation of the transformations)."""
     n = 6
     for i in range(n - 1, 0, -1):
         l = i - 1
@@ -85,61 +87,184 @@ def _sym_eig_extremes(z, d, e):
                         z[j, k] -= f * e[k] + g * z[i, k]
         else:
             e[i] = z[i, l]
-        d[i] = h
-    e[0] = 0.0
     for i in range(n):
         d[i] = z[i, i]
-    # implicit QL on the tridiagonal (d diagonal, e sub-diagonal)
     for i in range(1, n):
         e[i - 1] = e[i]
     e[n - 1] = 0.0
-    for l in range(n):
-        for _iteration in range(60):
-            m = n - 1
-            for mm in range(l, n - 1):
-                dd = abs(d[mm]) + abs(d[mm + 1])
-                if abs(e[mm]) <= 2.220446049250313e-16 * dd:
-                    m = mm
-                    break
-            if m == l:
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _eig2(a, b, c):
+    """Eigenvalues of [[a, b], [b, c]], larger in magnitude first (LAPACK's dlae2)."""
+    sm = a + c
+    adf = abs(a - c)
+    ab = abs(b + b)
+    if abs(a) > abs(c):
+        acmx, acmn = a, c
+    else:
+        acmx, acmn = c, a
+    if adf > ab:
+        rt = adf * math.sqrt(1.0 + (ab / adf) ** 2)
+    elif adf < ab:
+        rt = ab * math.sqrt(1.0 + (adf / ab) ** 2)
+    else:
+        rt = ab * 1.4142135623730951
+    if sm == 0.0:
+        return 0.5 * rt, -0.5 * rt
+    rt1 = 0.5 * (sm - rt) if sm < 0.0 else 0.5 * (sm + rt)
+    return rt1, (acmx / rt1) * acmn - (b / rt1) * b
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _ql_root_free(d, e2):
+    """(λ_min, λ_max) of the tridiagonal with diagonal d and squared sub-diagonal e2 (both
+    overwritten): the implicit QL iteration in the root-free form of Pal, Walker and Kahan
+    (LAPACK's dsterf), no square root in its inner loop; (nan, nan) if it does not converge."""
+    n = 6
+    jtot = 0
+    l = 0
+    while l < n:
+        m = n - 1
+        for mm in range(l, n - 1):
+            if e2[mm] <= _EPS2 * abs(d[mm] * d[mm + 1]) + _SAFMIN:
+                m = mm
                 break
-            g = (d[l + 1] - d[l]) / (2.0 * e[l])
-            r = math.sqrt(g * g + 1.0)
-            g = d[m] - d[l] + e[l] / (g + (abs(r) if g >= 0.0 else -abs(r)))
-            s = 1.0
-            c = 1.0
-            p = 0.0
-            underflow = False
-            for i in range(m - 1, l - 1, -1):
-                f = s * e[i]
-                b = c * e[i]
-                r = math.sqrt(f * f + g * g)
-                e[i + 1] = r
-                if r == 0.0:
-                    d[i + 1] -= p
-                    e[m] = 0.0
-                    underflow = True
-                    break
-                s = f / r
-                c = g / r
-                g = d[i + 1] - p
-                r = (d[i] - g) * s + 2.0 * c * b
-                p = s * r
-                d[i + 1] = g + p
-                g = c * r - b
-            if underflow:
-                continue
-            d[l] -= p
-            e[l] = g
-            e[m] = 0.0
+        if m < n - 1:
+            e2[m] = 0.0
+        if m == l:  # d[l] is an eigenvalue
+            l += 1
+            continue
+        if m == l + 1:  # a 2×2 block
+            d[l], d[l + 1] = _eig2(d[l], math.sqrt(e2[l]), d[l + 1])
+            e2[l] = 0.0
+            l += 2
+            continue
+        if jtot == 30 * n:
+            return math.nan, math.nan
+        jtot += 1
+        p = d[l]
+        rte = math.sqrt(e2[l])
+        sigma = (d[l + 1] - p) / (2.0 * rte)
+        r = math.sqrt(sigma * sigma + 1.0)
+        sigma = p - rte / (sigma + (r if sigma >= 0.0 else -r))
+        c = 1.0
+        s = 0.0
+        gamma = d[m] - sigma
+        p = gamma * gamma
+        for i in range(m - 1, l - 1, -1):
+            bb = e2[i]
+            r = p + bb
+            if i != m - 1:
+                e2[i + 1] = s * r
+            oldc = c
+            c = p / r
+            s = bb / r
+            oldgam = gamma
+            alpha = d[i]
+            gamma = c * (alpha - sigma) - s * oldgam
+            d[i + 1] = oldgam + (alpha - gamma)
+            p = (gamma * gamma) / c if c != 0.0 else oldc * bb
+        e2[l] = s * p
+        d[l] = sigma + gamma
     lo = d[0]
     hi = d[0]
     for i in range(1, n):
-        if d[i] < lo:
-            lo = d[i]
-        if d[i] > hi:
-            hi = d[i]
+        lo = min(lo, d[i])
+        hi = max(hi, d[i])
     return lo, hi
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _laguerre_step(x, p, dp, ddp, n):
+    """Laguerre's correction at x from p, p′, p″ of a degree-n polynomial with real roots:
+    x − step is the next iterate (cubic convergence to a simple root, monotone from outside
+    the roots)."""
+    g = dp / p
+    h = g * g - ddp / p
+    rad = math.sqrt(max(0.0, (n - 1) * (n * h - g * g)))
+    return n / (g + rad if g >= 0.0 else g - rad)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _laguerre_extremes(d, e2, upper, cap):
+    """(λ_min, λ_max, converged) of the tridiagonal (d, squared sub-diagonal e2, entries of order
+    one): Laguerre's method on det(T − x) from x = 0 towards λ_min and from the Gershgorin bound
+    ``upper`` towards λ_max, the two chains in one loop (the CPU overlaps them). p, p′, p″ come
+    from the three-term recurrence of the leading minors. Stops where the step is below a few
+    units of round-off (relative, or absolute against ‖T‖ ~ 1, the accuracy any backward-stable
+    method reaches for λ_min); not converged after ``cap`` steps (clustered eigenvalues, where
+    Laguerre is only linear). A leading minor ≤ 0 at 0 (T not positive definite) gives λ_min = 0."""
+    n = 6
+    xl = 0.0
+    xh = upper
+    done_l = False
+    done_h = False
+    for it in range(cap):
+        pl, pl0, ql, ql0, rl, rl0 = d[0] - xl, 1.0, -1.0, 0.0, 0.0, 0.0
+        ph, ph0, qh, qh0, rh, rh0 = d[0] - xh, 1.0, -1.0, 0.0, 0.0, 0.0
+        minor = pl
+        for i in range(1, n):
+            b = e2[i - 1]
+            al = d[i] - xl
+            ah = d[i] - xh
+            pl, pl0, ql, ql0, rl, rl0 = al * pl - b * pl0, pl, al * ql - pl - b * ql0, ql, al * rl - 2.0 * ql - b * rl0, rl
+            ph, ph0, qh, qh0, rh, rh0 = ah * ph - b * ph0, ph, ah * qh - ph - b * qh0, qh, ah * rh - 2.0 * qh - b * rh0, rh
+            minor = min(minor, pl)
+        if it == 0 and not minor > 0.0:
+            done_l = True  # λ_min ≤ 0 (or not a number): xl stays 0
+        if not done_l:
+            a = _laguerre_step(xl, pl, ql, rl, n)
+            xl -= a
+            done_l = not (abs(a) > 2.0 * _EPS * abs(xl) and abs(a) > 8.0 * _EPS)
+        if not done_h:
+            a = _laguerre_step(xh, ph, qh, rh, n)
+            xh -= a
+            done_h = not (abs(a) > 2.0 * _EPS * abs(xh) and abs(a) > 8.0 * _EPS)
+        if done_l and done_h:
+            return xl, xh, True
+    return xl, xh, False
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _sym_eig_extremes(z, d, e):
+    """(λ_min, λ_max) of a symmetric positive semi-definite 6×6 matrix (z is overwritten; d, e
+    are work arrays); λ_min = 0 where the matrix is not positive definite, (nan, nan) where an
+    entry is not finite.
+
+    Householder reduction to tridiagonal form T, scaled by a power of two (exact) so that its
+    largest entry is in [½, 1), then Laguerre's method for the two extreme roots of det(T − x)
+    (_laguerre_extremes: about four steps of two interleaved chains, no division inside the
+    recurrences). Where T splits (a sub-diagonal entry negligible: the equal eigenvalues of
+    the platform's symmetric poses) or Laguerre is slow to converge (eigenvalues in a
+    cluster), the root-free QL iteration finds all six instead (_ql_root_free).
+    """
+    n = 6
+    _tridiagonalise(z, d, e)
+    anorm = 0.0
+    upper = -math.inf
+    total = 0.0  # not finite where an entry is not (max() would pass over a nan)
+    for i in range(n):
+        total += d[i] + e[i]
+        anorm = max(anorm, max(abs(d[i]), abs(e[i])))
+        upper = max(upper, d[i] + abs(e[i]) + (abs(e[i - 1]) if i > 0 else 0.0))
+    if not math.isfinite(total) or not math.isfinite(anorm) or not math.isfinite(upper):
+        return math.nan, math.nan
+    if anorm == 0.0:
+        return 0.0, 0.0
+    scale = math.ldexp(1.0, -math.frexp(anorm)[1])
+    split = False
+    for i in range(n):
+        d[i] *= scale
+        e[i] = (e[i] * scale) * (e[i] * scale)
+    for i in range(n - 1):
+        split = split or e[i] <= _EPS2 * abs(d[i] * d[i + 1]) + _SAFMIN
+    if not split:
+        lo, hi, ok = _laguerre_extremes(d, e, upper * scale, 12)
+        if ok:
+            return lo / scale, hi / scale
+    lo, hi = _ql_root_free(d, e)
+    return lo / scale, hi / scale
 
 
 @njit(cache=True, nogil=True, error_model="numpy")

@@ -1,0 +1,138 @@
+"""The compiled kernel's extreme eigenvalues of the 6×6 matrix B = M Mᵀ (κ = sqrt(λ_max/λ_min)),
+held to LAPACK's symmetric eigensolver (numpy.linalg.eigvalsh) on random positive semi-definite
+matrices of every awkward kind: equal eigenvalues, near-singular, badly scaled, zero, not finite."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from penalopt.mechanisms.hunt_kernel import (
+    _laguerre_extremes,
+    _ql_root_free,
+    _sym_eig_extremes,
+    _tridiagonalise,
+)
+
+EPS = np.finfo(float).eps
+
+
+def _with_spectrum(rng, spectra):
+    """Q diag(λ) Qᵀ with Q Haar-random orthogonal, one matrix per row of spectra."""
+    q, r = np.linalg.qr(rng.standard_normal((len(spectra), 6, 6)))
+    q = q * np.sign(np.diagonal(r, axis1=1, axis2=2))[:, None, :]
+    b = np.einsum("kij,kj,klj->kil", q, spectra, q)
+    return 0.5 * (b + np.swapaxes(b, 1, 2))
+
+
+def _family(rng, n=400):
+    """Matrices of the kinds the platform meets and a few it should never meet."""
+    groups = {}
+    a = rng.standard_normal((n, 6, 6))
+    groups["random M Mᵀ"] = np.einsum("kij,klj->kil", a, a)
+    lam = 10.0 ** rng.uniform(-2, 0, (n, 6))
+    groups["spread spectrum"] = _with_spectrum(rng, lam)
+    rep = lam.copy()
+    rep[:, 1] = rep[:, 0]  # a double eigenvalue somewhere in the spectrum
+    rep[: n // 2, 2] = rep[: n // 2, 0]  # a triple one in half of them
+    groups["equal eigenvalues"] = _with_spectrum(rng, rep)
+    ext = lam.copy()
+    ext[:, 0] = ext[:, 1] = ext.min(axis=1)  # λ_min double
+    ext[:, 4] = ext[:, 5] = ext.max(axis=1) * 1.5  # λ_max double
+    groups["equal extremes"] = _with_spectrum(rng, ext)
+    near = lam.copy()
+    near[:, 0] *= 1e-3 * (1.0 + 1e-9 * rng.standard_normal(n))
+    near[:, 1] = near[:, 0] * (1.0 + 1e-9)  # two close small eigenvalues
+    groups["clustered"] = _with_spectrum(rng, near)
+    sing = lam.copy()
+    sing[:, 0] = 10.0 ** rng.uniform(-16, -6, n) * sing.max(axis=1)
+    groups["near-singular"] = _with_spectrum(rng, sing)
+    d = 10.0 ** rng.uniform(-4, 4, (n, 6))
+    groups["badly scaled D B D"] = groups["random M Mᵀ"] * d[:, :, None] * d[:, None, :]
+    groups["multiples of I"] = np.eye(6)[None] * 10.0 ** rng.uniform(-100, 100, (n, 1, 1))
+    groups["huge and tiny entries"] = groups["spread spectrum"] * 10.0 ** rng.uniform(-150, 150, (n, 1, 1))
+    return groups
+
+
+def _extremes(mats):
+    out = np.empty((len(mats), 2))
+    z = np.empty((6, 6))
+    d = np.empty(6)
+    e = np.empty(6)
+    for k, b in enumerate(mats):
+        z[:] = b
+        out[k] = _sym_eig_extremes(z, d, e)
+    return out
+
+
+@pytest.mark.parametrize("kind", list(_family(np.random.default_rng(0), 2)))
+def test_extreme_eigenvalues_match_lapack(kind):
+    mats = _family(np.random.default_rng(5), 400)[kind]
+    got = _extremes(mats)
+    ref = np.linalg.eigvalsh(mats)
+    norm = np.abs(ref).max(axis=1)
+    # both are backward stable: each eigenvalue is exact for a matrix within a few ε‖B‖ of B
+    # (Weyl), so they agree to that absolute error; 64 ε covers the 6-term sums of both
+    np.testing.assert_array_less(np.abs(got[:, 0] - ref[:, 0]), 64 * EPS * norm + 1e-300)
+    np.testing.assert_array_less(np.abs(got[:, 1] - ref[:, -1]), 64 * EPS * norm + 1e-300)
+    # λ_max is well conditioned relative to itself: a few ε relative
+    np.testing.assert_allclose(got[:, 1], ref[:, -1], rtol=16 * EPS, atol=0)
+    kappa = np.sqrt(ref[:, -1] / np.abs(ref[:, 0]))
+    well = kappa < 1e3
+    # hence 1/κ = sqrt(λ_min/λ_max) to ~ 64 ε κ² relative (the error of λ_min over λ_min)
+    inv = np.sqrt(got[well, 0] / got[well, 1])
+    np.testing.assert_array_less(np.abs(inv * kappa[well] - 1.0), 64 * EPS * kappa[well] ** 2)
+
+
+def test_both_paths_agree_with_lapack_on_the_same_tridiagonal():
+    # the Laguerre path and the root-free QL fallback, each alone, on the matrices the first one
+    # accepts (the QL one on all of them)
+    rng = np.random.default_rng(11)
+    fam = _family(rng, 200)
+    mats = np.concatenate([fam["random M Mᵀ"], fam["spread spectrum"], fam["near-singular"], fam["equal extremes"]])
+    ref = np.linalg.eigvalsh(mats)
+    z = np.empty((6, 6))
+    d = np.empty(6)
+    e = np.empty(6)
+    n_laguerre = 0
+    for b, r in zip(mats, ref):
+        z[:] = b
+        _tridiagonalise(z, d, e)
+        tri = np.diag(d) + np.diag(e[:5], 1) + np.diag(e[:5], -1)
+        # the reduction is orthogonal: same spectrum to a few ε‖B‖
+        np.testing.assert_allclose(np.linalg.eigvalsh(tri), r, rtol=0, atol=64 * EPS * abs(r).max())
+        s = 2.0 ** -np.frexp(np.abs(np.concatenate([d, e])).max())[1]
+        upper = np.max(d + np.abs(e) + np.abs(np.r_[0.0, e[:5]])) * s
+        lo, hi, ok = _laguerre_extremes(d * s, (e * s) ** 2, upper, 12)
+        if ok:
+            n_laguerre += 1
+            assert abs(lo / s - r[0]) <= 64 * EPS * abs(r).max() and abs(hi / s - r[-1]) <= 16 * EPS * r[-1]
+        lo, hi = _ql_root_free(d * s, (e * s) ** 2)
+        assert abs(lo / s - r[0]) <= 64 * EPS * abs(r).max() and abs(hi / s - r[-1]) <= 16 * EPS * r[-1]
+    # Laguerre serves nearly all generic matrices; the equal extremes (a quarter) mostly go to QL
+    assert n_laguerre >= 0.6 * len(mats)
+
+
+def test_degenerate_inputs_give_the_fallbacks():
+    z = np.empty((6, 6))
+    d = np.empty(6)
+    e = np.empty(6)
+    rng = np.random.default_rng(3)
+    a = rng.standard_normal((6, 6))
+    good = a @ a.T
+    z[:] = 0.0
+    assert _sym_eig_extremes(z, d, e) == (0.0, 0.0)  # → 1/κ = 0
+    for bad in (np.nan, np.inf, -np.inf):
+        z[:] = good
+        z[2, 4] = z[4, 2] = bad
+        lo, hi = _sym_eig_extremes(z, d, e)
+        assert np.isnan(lo) and np.isnan(hi)  # → 1/κ = 0 (not finite)
+    m = rng.standard_normal((6, 5))  # rank 5: λ_min = 0 up to round-off
+    z[:] = m @ m.T
+    lo, hi = _sym_eig_extremes(z, d, e)
+    assert abs(lo) <= 64 * EPS * hi and hi == pytest.approx(np.linalg.eigvalsh(m @ m.T)[-1], rel=1e-14)
+    # indefinite (never from M Mᵀ, but a λ_min below 0 must not pass for a positive one): 0 lies
+    # next to the eigenvalue 0.01, which a root finder started at 0 would find
+    z[:] = _with_spectrum(rng, np.array([[-0.5, 0.01, 0.3, 0.5, 0.7, 1.0]]))[0]
+    lo, hi = _sym_eig_extremes(z, d, e)
+    assert lo <= 0.0 and hi == pytest.approx(1.0, rel=1e-14)
