@@ -3,8 +3,9 @@
 Section ``costmodel`` of benchmarks/run.py:
 
 - per pose and thread, the measured time of each stage of the compiled kernel: the closure
-  (closed form alone, then Newton–Raphson continued from the parent pose), and the value
-  (inverse Jacobian rows, normalisation by LC, M Mᵀ, the extreme eigenvalues), the
+  (closed form alone, then Newton–Raphson continued from the parent pose, the six legs in
+  lockstep), and the value (inverse Jacobian rows, normalisation by LC, M Mᵀ, the extreme
+  eigenvalues: Householder tridiagonalisation and Laguerre's method from both ends), the
   eigenvalues also alone, on 20 000 matrices of the same kind;
 - the floating-point operations each stage needs (counted from the kernel's code, below);
 - the machine's measured peak for this kind of arithmetic: scalar (not vectorised) multiply-adds
@@ -32,14 +33,18 @@ import numpy as np
 # s = d − c 12, |s| and |cos γ| 8: ≈ 80 × 6 legs.
 OPS_CLOSED_FORM = 6 * 80
 # Newton–Raphson: per update and leg the residual 4, the step 3, cos and sin of it 40, the
-# rotation of (cos x, sin x) 6: ≈ 53; the median pose of the default workspace takes 2 updates
-# per leg after the continuation (measured: nr_iterations / poses at G ≈ 2).
+# rotation of (cos x, sin x) 6: ≈ 53; the six legs are updated in lockstep (one round updates
+# every unfinished leg, so the six chains overlap); the median pose of the default workspace
+# takes 3.5 updates per leg after the continuation (measured: nr_iterations / poses near G).
 OPS_NEWTON_PER_UPDATE = 6 * 53
-# the value: rows [s/LC, r × s]/t 6 × 17, M Mᵀ 21 × 11, Householder tridiagonalisation of a 6×6
-# ≈ 4n³/3 = 288, implicit QL ≈ 30 n² = 1080 (with its square roots and divisions)
+# the value: rows [s/LC, r × s]/t 6 × 17, M Mᵀ 21 × 11; the extreme eigenvalues: Householder
+# tridiagonalisation of a 6×6 ≈ 4n³/3 = 288, scaling and the split test ≈ 40, then Laguerre's
+# method from both ends: per step and end the recurrences for p, p′, p″ 5 × 13 + 3 and the
+# correction 17 (one square root, two divisions) ≈ 85, four steps per end at the median pose
+# (the root-free QL fallback, for split or clustered spectra, is rare: not counted)
 OPS_ROWS = 6 * 17 + 21 * 11
-OPS_EIG = 288 + 1080
-
+LAGUERRE_STEPS_PER_END = 4
+OPS_EIG = 288 + 40 + 2 * LAGUERRE_STEPS_PER_END * 85
 
 def _peak_kernel():
     from numba import njit
@@ -156,9 +161,9 @@ def bench_costmodel(rep, quick: bool) -> None:
     rep.add(sec, "peak, scalar arithmetic of the kernel's kind", f"{peak / 1e9:.2f} G op/s per thread", note=how)
     rows = [
         ("closure, closed form", st["closed_form"], OPS_CLOSED_FORM),
-        (f"closure, Newton–Raphson ({st['updates_per_pose']:.1f} updates per pose)", st["newton"], ops["closure"]),
-        ("value: Jacobian rows, LC, M Mᵀ and eigenvalues", st["value"], ops["value"]),
-        ("of which the eigenvalues (20 000 matrices alone)", st["eig"], OPS_EIG),
+        (f"closure, Newton–Raphson, legs in lockstep ({st['updates_per_pose']:.1f} updates per pose)", st["newton"], ops["closure"]),
+        ("value: Jacobian rows, LC, M Mᵀ, extreme eigenvalues", st["value"], ops["value"]),
+        ("of which the extreme eigenvalues: Householder + Laguerre (20 000 matrices alone)", st["eig"], OPS_EIG),
     ]
     for label, t, n_ops in rows:
         rep.add(sec, f"per pose: {label}", f"{t * 1e6:.3f} µs",

@@ -334,6 +334,48 @@ def _leg_reach(q, i, zc, li, ls2, rot, pj, pv, ux, wx, offsets):
     return r0, r1, r2, d0, d1, d2, du, dw, kk, rho
 
 
+# a leg's state during the closure of a pose (see _close_legs_in_lockstep)
+_ACTIVE, _CLOSED, _FAILED = 0.0, 1.0, 2.0
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _close_legs_in_lockstep(leg, count, state, li, ls2, iter_max, tol):
+    """Newton–Raphson on the six legs' closure equations (eq. (11); J_v is diagonal, so each leg
+    is a scalar equation) in lockstep: one update of every unfinished leg per round, so that the
+    CPU overlaps six independent dependency chains instead of running them one after another.
+    Each leg does exactly what it would alone (same operations in the same order: bit-identical
+    iterates and counts); a finished leg is frozen. leg[i] = (k, ρ, cos a, sin a, cos x, sin x)
+    with (cos x, sin x) the start, overwritten by the root; count[i] its updates; state[i] becomes
+    _CLOSED (|h| ≤ tol within iter_max updates) or _FAILED."""
+    for _round in range(iter_max + 1):
+        busy = False
+        for i in range(6):
+            if state[i] != _ACTIVE:
+                continue
+            kk, rho, cx, sx = leg[i, 0], leg[i, 1], leg[i, 4], leg[i, 5]
+            it = count[i]
+            h = 2.0 * li * (kk - rho * cx) / ls2
+            if not math.isfinite(h):
+                state[i] = _FAILED
+                continue
+            if abs(h) <= tol:
+                state[i] = _CLOSED if it < iter_max else _FAILED
+                continue
+            if it >= iter_max:
+                state[i] = _FAILED
+                continue
+            step = (kk - rho * cx) / (rho * sx)
+            if not math.isfinite(step):
+                state[i] = _FAILED
+                continue
+            cs, ss = _cos_sin(step)
+            leg[i, 4], leg[i, 5] = cx * cs + sx * ss, sx * cs - cx * ss
+            count[i] = it + 1.0
+            busy = True
+        if not busy:
+            return
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def _pose(q, home, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, cphi, sphi, use_newton, iter_max, tol,
           need_value, conv, det_norm, inv_kappa, iters, cf_margin, m, b, wd, we, sv, rv, tr):
@@ -350,12 +392,12 @@ def _pose(q, home, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, cphi, sph
     zc, li, ls, lc = dz[0], dz[1], dz[2], dz[9]
     ls2 = ls * ls
     rot = rotations[q]
-    ok_pose = True
-    dprod = 1.0
-    worst = 0
     tau_prod = 1.0  # ∏ cos²γ of the knee-out closed form, negated if a leg cannot close
     closes_cf = True
     pq = parent[q]
+    # the six legs' state in the work arrays the value fills later: leg[i] = (k, ρ, cos a, sin a,
+    # cos x, sin x), count[i] = updates so far, state[i] = _ACTIVE, _CLOSED or _FAILED
+    leg, count, state = b, wd, we
     for i in range(6):
         r0, r1, r2, d0, d1, d2, du, dw, kk, rho = _leg_reach(q, i, zc, li, ls2, rot, pj, pv, ux, wx, offsets)
         if rho > 0:
@@ -373,42 +415,37 @@ def _pose(q, home, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, cphi, sph
         closes_cf = closes_cf and tau2 >= 0.0
         tau_prod *= abs(tau2)
         if not use_newton:
-            ok = abs(ratio) <= 1.0
-            it = 0
+            state[i] = _CLOSED if abs(ratio) <= 1.0 else _FAILED
         else:
             if not home:
                 cp, sp = cphi[pq, i], sphi[pq, i]
                 cx = cp * ca + sp * sa
                 sx = sp * ca - cp * sa
-            it = 0
-            ok = False
-            while True:  # eq. (11) on one leg: J_v is diagonal
-                h = 2.0 * li * (kk - rho * cx) / ls2
-                if not math.isfinite(h):
-                    break
-                if abs(h) <= tol:
-                    ok = it < iter_max
-                    break
-                if it >= iter_max:
-                    break
-                step = (kk - rho * cx) / (rho * sx)
-                if not math.isfinite(step):
-                    break
-                cs, ss = _cos_sin(step)
-                cx, sx = cx * cs + sx * ss, sx * cs - cx * ss
-                it += 1
+            state[i] = _ACTIVE
+        count[i] = 0.0
+        leg[i, 0], leg[i, 1], leg[i, 2], leg[i, 3], leg[i, 4], leg[i, 5] = kk, rho, ca, sa, cx, sx
+        sv[i, 0], sv[i, 1], sv[i, 2] = d0, d1, d2  # d = P − A for now; s = d − c below
+        rv[i, 0], rv[i, 1], rv[i, 2] = r0, r1, r2
+    if use_newton:
+        _close_legs_in_lockstep(leg, count, state, li, ls2, iter_max, tol)
+    ok_pose = True
+    dprod = 1.0
+    worst = 0
+    for i in range(6):
+        rho, ca, sa, cx, sx = leg[i, 1], leg[i, 2], leg[i, 3], leg[i, 4], leg[i, 5]
         cf = cx * ca - sx * sa
         sf = sx * ca + cx * sa
         cphi[q, i] = cf
         sphi[q, i] = sf
         # the six legs form one NR system with a diagonal J_v: its count is the slowest leg's
+        it = int(count[i])
         if it > worst:
             worst = it
-        if not ok:
+        if state[i] != _CLOSED:
             ok_pose = False
-        s0 = d0 - li * (cf * ux[i, 0] + sf * wx[i, 0])
-        s1 = d1 - li * (cf * ux[i, 1] + sf * wx[i, 1])
-        s2 = d2 - li * (cf * ux[i, 2] + sf * wx[i, 2])
+        s0 = sv[i, 0] - li * (cf * ux[i, 0] + sf * wx[i, 0])
+        s1 = sv[i, 1] - li * (cf * ux[i, 1] + sf * wx[i, 1])
+        s2 = sv[i, 2] - li * (cf * ux[i, 2] + sf * wx[i, 2])
         t = -li * rho * sx  # s·(e×c)
         ns = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
         cosv = rho * abs(sx) / ns if ns > 0 else 0.0
@@ -416,7 +453,6 @@ def _pose(q, home, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, cphi, sph
             cosv = 0.0
         dprod *= cosv  # normalised det J_v = ∏ |cos| of the transmission angles
         sv[i, 0], sv[i, 1], sv[i, 2] = s0, s1, s2
-        rv[i, 0], rv[i, 1], rv[i, 2] = r0, r1, r2
         tr[i] = t
     iters[q] = worst
     conv[q] = ok_pose
