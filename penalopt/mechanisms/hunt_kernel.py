@@ -10,10 +10,16 @@ instead, whole subtrees of the continuation tree each (evaluate_design_split).
 Each pose's arithmetic is the same either way, so results do not depend on the
 thread count, bit for bit.
 
-κ comes from the eigenvalues of the symmetric 6×6 matrix M Mᵀ (Householder
-tridiagonalisation and implicit QL): κ = sqrt(λ_max/λ_min). Squaring loses digits only where κ is
-huge (above ~1e7), where 1/κ contributes nothing visible to the GDI; tests hold
-the result to the SVD of the numpy path within 1e-9 (absolute, in %).
+Per pose the six legs' Newton–Raphson updates run in lockstep (_close_legs_in_lockstep:
+one round updates every unfinished leg, so the six dependency chains overlap; each leg's
+iterates, count and verdict are bit for bit those of a leg solved alone).
+
+κ comes from the extreme eigenvalues of the symmetric 6×6 matrix M Mᵀ: κ = sqrt(λ_max/λ_min)
+(_sym_eig_extremes: Householder tridiagonalisation, then Laguerre's method from both ends of
+the spectrum, the root-free QL iteration where the tridiagonal splits or the extremes are
+clustered). Squaring loses digits only where κ is huge (above ~1e7), where 1/κ contributes
+nothing visible to the GDI; tests hold the result to the SVD of the numpy path within 1e-9
+(absolute, in %), and the eigenvalues to LAPACK's within a few ε‖M Mᵀ‖.
 """
 
 from __future__ import annotations
