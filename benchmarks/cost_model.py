@@ -227,6 +227,65 @@ def bench_mainjob(rep, quick: bool) -> None:
     _MAINJOB.update(wall_s=run_s * scale, value_calls=int(round((n_evals + n_bad) * scale)))
 
 
+def ga_border_run(generations: int, cheap: bool) -> dict:
+    """The paper GA (configs/hunt-ga.yaml, 200 designs) for ``generations`` generations in this
+    process, with the border search on the mechanism's cheap margin (``cheap``) or on model calls
+    alone (the mechanism's ``margin`` hidden: the search as it was before the cheap margin).
+    Returns wall time, model and margin-only calls per infeasible design, best GDI."""
+    from penalopt.api import study_from
+    from penalopt.study import check_reference, run_study
+
+    from benchmarks.run import CONFIGS
+
+    study = study_from(CONFIGS / "hunt-ga.yaml", overrides=[
+        "optimizer.population=200", f"optimizer.max_generations={generations}", "optimizer.stall_generations=null",
+        "optimizer.max_evaluations=null"])
+    mech = study.mechanism
+    margin_rows = [0]
+    if cheap:
+        inner = mech.margin
+
+        def counted(designs):
+            margin_rows[0] += len(designs)
+            return inner(designs)
+
+        mech.margin = counted
+    else:
+        mech.margin = None
+    check_reference(study)
+    t0 = time.perf_counter()
+    result = run_study(study, None, write=False)
+    wall = time.perf_counter() - t0
+    ev = result.evaluations
+    bad = ev[~ev["feasible"].astype(bool)]
+    calls = bad["model_calls"].to_numpy()
+    return {"wall_s": wall, "calls": float(calls.mean()), "p10": float(np.percentile(calls, 10)),
+            "p90": float(np.percentile(calls, 90)), "n_bad": len(bad), "n": len(ev),
+            "model_calls": int(ev["model_calls"].sum()), "margin_per_bad": margin_rows[0] / max(1, len(bad)),
+            "best": float(result.best_value)}
+
+
+def bench_border(rep, quick: bool) -> None:
+    """The border search on the paper GA, model calls alone beside the cheap-margin search, one run."""
+    from benchmarks.run import verdict
+
+    sec = "11 border search"
+    gens = 8 if quick else 60
+    ga_border_run(1, True)  # compile and load the kernels outside the timings
+    runs = {}
+    for label, cheap in (("model calls alone", False), ("cheap margin, verified", True)):
+        runs[label] = r = ga_border_run(gens, cheap)
+        rep.add(sec, f"GA {gens} generations, {label}: model calls per infeasible design",
+                f"{r['calls']:.2f}", note=f"10th–90th percentile {r['p10']:.0f}–{r['p90']:.0f}; {r['n_bad']} of "
+                f"{r['n']} designs infeasible; margin-only calls per infeasible design {r['margin_per_bad']:.1f}")
+        rep.add(sec, f"GA {gens} generations, {label}: wall", f"{r['wall_s']:.1f} s",
+                note=f"{r['model_calls']} model calls, best GDI {r['best']:.4f} %")
+    before, after = runs["model calls alone"], runs["cheap margin, verified"]
+    rep.add(sec, "GA wall, cheap margin / model calls alone", f"{after['wall_s'] / before['wall_s']:.2f}×", "< 1",
+            verdict(after["wall_s"] < before["wall_s"]),
+            note=f"model calls per infeasible design {before['calls']:.2f} → {after['calls']:.2f}")
+
+
 def calls_per_infeasible(folder) -> tuple[float, int]:
     """Mean model calls per infeasible evaluation of a run folder's journal, and how many there were."""
     import pandas as pd

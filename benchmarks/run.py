@@ -22,6 +22,9 @@ Sections (``--only`` takes a comma-separated list of these names):
     mainjob     `penalopt run configs/hunt.yaml` end to end: wall, time to 58.5 %, final GDI
     costmodel   per-pose stage times, operation counts, the measured peak, "x % of the limit"
                 (benchmarks/cost_model.py)
+    border      the paper GA, 60 generations in one process: the border search on model calls alone
+                beside the cheap-margin search (model and margin-only calls per infeasible design,
+                wall time; benchmarks/cost_model.py)
 
 Every figure is a median over repeats where repeats are made. The machine facts and
 the load average are printed with the table, because the figures depend on both.
@@ -57,7 +60,7 @@ from benchmarks import baseline  # noqa: E402
 from benchmarks.protocol import bench_protocol  # noqa: E402
 
 SECTIONS = ("throughput", "ga", "mainjob", "costmodel", "scaling", "ejector", "peers", "sweep", "protocol",
-            "yardstick", "cma")
+            "yardstick", "cma", "border")
 TARGET_GDI = 58.5
 
 
@@ -600,11 +603,11 @@ def bench_sweep(rep: Report, quick: bool) -> None:
                 base_env={"NUMBA_NUM_THREADS": "1"})
 
 
-from benchmarks.cost_model import bench_costmodel, bench_mainjob  # noqa: E402
+from benchmarks.cost_model import bench_border, bench_costmodel, bench_mainjob  # noqa: E402
 
 BENCHES = {"throughput": bench_throughput, "ga": bench_ga, "mainjob": bench_mainjob, "costmodel": bench_costmodel,
            "scaling": bench_scaling, "ejector": bench_ejector, "peers": bench_peers, "sweep": bench_sweep,
-           "protocol": bench_protocol}
+           "protocol": bench_protocol, "border": bench_border}
 
 
 def _register_yardsticks() -> None:

@@ -60,6 +60,13 @@ class EvaluationBatch:
     distance: np.ndarray  # d(B', X); 0 where feasible
     nr_iterations: np.ndarray
     model_calls: np.ndarray  # mechanism evaluations spent on this record (1 + bisection steps)
+    # margin-only evaluations (Mechanism.margin) spent by the border search on this record; not
+    # model calls and not journalled (a journal read back has zeros here)
+    margin_calls: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.margin_calls is None:
+            self.margin_calls = np.zeros(len(self.designs), dtype=np.int64)
 
     def __len__(self) -> int:
         return self.designs.shape[0]
@@ -180,6 +187,7 @@ class PenalisedObjective:
         border_value = np.full(n, np.nan)
         distance = np.zeros(n)
         calls = np.ones(n, dtype=np.int64)
+        margin_calls = np.zeros(n, dtype=np.int64)
         bad = np.flatnonzero(~res.feasible)
         if bad.size and self.strategy is not None:  # another strategy than the border penalty
             self.strategy.penalise(x, res, bad, self.lower, self.upper, conditioning_eps(self.mechanism), value, distance)
@@ -194,7 +202,8 @@ class PenalisedObjective:
                 value[bad] = np.clip(worst + self.sense * s * d, -_BIG, _BIG)
                 distance[bad] = d
             else:
-                t, fb, steps = self._bisect(finite_x, f_g, res.margin[bad], res.fail_index[bad])
+                t, fb, steps, cheap = self._bisect(finite_x, f_g, res.margin[bad], res.fail_index[bad])
+                margin_calls[bad] = cheap
                 delta = finite_x - g
                 border[bad] = np.clip(g + t[:, None] * delta, self.lower, self.upper)
                 border_value[bad] = fb
@@ -214,6 +223,7 @@ class PenalisedObjective:
             distance=distance,
             nr_iterations=res.nr_iterations,
             model_calls=calls,
+            margin_calls=margin_calls,
         )
 
     def cost(self, designs: np.ndarray) -> np.ndarray:
@@ -229,7 +239,10 @@ class PenalisedObjective:
         mechanism reports a continuous margin (≥ 0 feasible, < 0 not) the next point
         is the Illinois variant of regula falsi on it, else the midpoint; see
         ``_next_points``. ``margin_x``/``fail_x``: the margin and failed configuration
-        at X, if known. Returns t_lo, f at t_lo and the number of model calls.
+        at X, if known. A mechanism offering a cheap ``margin`` (Mechanism.margin) has the
+        bracket shrunk on that first and the result verified by two model calls
+        (``_cheap_border``); the search below then only continues where they disagree.
+        Returns t_lo, f at t_lo, the number of model calls and of margin-only calls.
         """
         g = self.reference
         delta = x - g
@@ -262,6 +275,9 @@ class PenalisedObjective:
             m_hi[leaves] = np.where(~ok & (res.margin < 0), res.margin, np.nan)
             probe[leaves] = np.where(ok, -1, res.fail_index)
             steps[leaves] += 1
+        cheap = np.zeros(k, dtype=np.int64)
+        if callable(getattr(self.mechanism, "margin", None)):
+            self._cheap_border(delta, length, t_lo, t_hi, f_lo, have_f, m_lo, m_hi, probe, steps, cheap)
         width0 = np.full(k, np.inf)
         width1 = np.full(k, np.inf)  # bracket widths one and two steps ago
         for _ in range(self.settings.max_bisections):
@@ -299,7 +315,83 @@ class PenalisedObjective:
             f_lo[moved] = np.where(ok, res.value, f_g)
             t_lo[moved] = np.where(ok, t_lo[moved], 0.0)  # (a model fault at B': fall back on G)
             steps[moved] += 1
-        return t_lo, f_lo, steps
+        return t_lo, f_lo, steps, cheap
+
+    def _safe_margin(self, designs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Mechanism.margin for a batch, with NaN (no margin: the model search instead) where it
+        fails or gives nothing usable, as a model fault is contained in ``assess``."""
+        n = designs.shape[0]
+        try:
+            margin, index = self.mechanism.margin(designs)
+            margin = np.asarray(margin, dtype=float).reshape(n)
+            index = np.asarray(index, dtype=np.int64).reshape(n)
+        except (ArithmeticError, ValueError, np.linalg.LinAlgError):
+            return np.full(n, np.nan), np.full(n, -1, dtype=np.int64)
+        return margin, index
+
+    def _cheap_border(self, delta, length, t_lo, t_hi, f_lo, have_f, m_lo, m_hi, probe, steps, cheap) -> None:
+        """Shrink the brackets with the mechanism's cheap margin, then verify with the model.
+
+        Phase 1 brackets the root of the cheap margin on [t_lo, t_hi] to ``bisection_tol``
+        (``margin_root``). Phase 2 asks the model at both ends of that small bracket: the inner
+        point with its value (it is B' when feasible: one call for the point and its value), the
+        outer one for feasibility only, its least-margin configuration probed first (a few
+        configurations when it fails, as it should). The brackets then move only to what the model
+        said, so t_lo stays a point the model found feasible and t_hi one it found infeasible;
+        where it disagreed with the cheap margin (a Newton–Raphson that fails where the closed form
+        closes, a branch jump) the bracket is whatever the model verified and the model search of
+        ``_bisect`` goes on from there. All arrays are updated in place, rows of one batch at once.
+        """
+        g = self.reference
+        tol = self.settings.bisection_tol
+        rows = np.flatnonzero((t_hi - t_lo) * length > tol)
+        if rows.size == 0:
+            return
+        ends = np.concatenate([t_lo[rows], t_hi[rows]])
+        m_ends, i_ends = self._safe_margin(g + ends[:, None] * np.concatenate([delta[rows], delta[rows]]))
+        cheap[rows] += 2
+        ma, mb = m_ends[: rows.size], m_ends[rows.size:]
+        usable = (ma >= 0) & (mb < 0)  # NaN compares False: no sign change known, no cheap search
+        rows = rows[usable]
+        if rows.size == 0:
+            return
+        t_in, t_out, i_out, calls, found = margin_root(
+            lambda t, r: self._safe_margin(g + t[:, None] * delta[rows[r]]),
+            t_lo[rows], t_hi[rows], ma[usable], mb[usable], i_ends[usable.size:][usable], tol / length[rows],
+            2 * self.settings.max_bisections)
+        cheap[rows] += calls
+        rows, t_in, t_out, i_out = rows[found], t_in[found], t_out[found], i_out[found]
+        if rows.size == 0:
+            return
+        # the inner end, with its value, where it is not a verified end already
+        ask = t_in > t_lo[rows]
+        inner_ok = np.ones(rows.size, dtype=bool)
+        if ask.any():
+            r = rows[ask]
+            res = self.assess(np.clip(g + t_in[ask, None] * delta[r], self.lower, self.upper))
+            ok = res.feasible
+            inner_ok[ask] = ok
+            f_lo[r] = np.where(ok, res.value, f_lo[r])
+            have_f[r] |= ok
+            t_lo[r] = np.where(ok, t_in[ask], t_lo[r])
+            m_lo[r] = np.where(ok & (res.margin >= 0), res.margin, m_lo[r])
+            t_hi[r] = np.where(ok, t_hi[r], t_in[ask])
+            m_hi[r] = np.where(ok, m_hi[r], np.where(res.margin < 0, res.margin, np.nan))
+            probe[r] = np.where(ok, probe[r], res.fail_index)
+            steps[r] += 1
+        # the outer end, feasibility only, where the inner one held and it is not t_hi already
+        ask = inner_ok & (t_out < t_hi[rows])
+        if ask.any():
+            r = rows[ask]
+            res = self.assess(g + t_out[ask, None] * delta[r], need_value=False, probe=i_out[ask])
+            ok = res.feasible
+            t_hi[r] = np.where(ok, t_hi[r], t_out[ask])
+            m_hi[r] = np.where(ok, m_hi[r], np.where(res.margin < 0, res.margin, np.nan))
+            probe[r] = np.where(ok, probe[r], res.fail_index)
+            t_lo[r] = np.where(ok, t_out[ask], t_lo[r])  # feasible after all: its value is not known
+            have_f[r] &= ~ok
+            m_lo[r] = np.where(ok, np.where(res.margin >= 0, res.margin, np.nan), m_lo[r])
+            steps[r] += 1
 
     @staticmethod
     def _next_points(t_lo, t_hi, m_lo, m_hi, side, tol_t, slow) -> np.ndarray:
@@ -320,3 +412,65 @@ class PenalisedObjective:
         chord = np.clip(chord, t_lo + guard, t_hi - guard)
         return np.where(usable & np.isfinite(chord), chord, mid)
 
+
+
+def margin_root(margin, t_lo, t_hi, m_lo, m_hi, i_hi, tol_t, max_steps):
+    """Brackets of the root of a margin (≥ 0 on the feasible side), one row per bracket, all at once.
+
+    Chandrupatla's method (Chandrupatla 1997): inverse quadratic interpolation through the last
+    three points where it is safe, bisection where it is not, with each trial point at least half
+    a tolerance inside the bracket, and a bisection whenever two steps did not halve the bracket
+    (so never more than about twice a bisection's steps). ``margin(t, r)`` gives the margins and
+    least-margin configurations at the points t of rows r. ``m_lo ≥ 0 > m_hi`` at the ends; the
+    search stops where the bracket is shorter than ``tol_t``.
+
+    Returns (t_in, t_out, i_out, steps, found): the ends with margin ≥ 0 and < 0, the
+    configuration reported at t_out, the margin calls per row, and whether the row converged
+    (a NaN margin or ``max_steps`` without convergence: not found).
+    """
+    k = t_lo.size
+    # a: the newest point, b: the other end of the bracket, c: the point a or b replaced
+    a, fa, ia = t_hi.copy(), m_hi.copy(), i_hi.copy()
+    b, fb, ib = t_lo.copy(), m_lo.copy(), np.full(k, -1, dtype=np.int64)
+    c, fc = a.copy(), fa.copy()
+    frac = np.full(k, 0.5)
+    steps = np.zeros(k, dtype=np.int64)
+    found = np.abs(a - b) <= tol_t
+    failed = np.zeros(k, dtype=bool)
+    width0 = np.full(k, np.inf)
+    width1 = np.full(k, np.inf)  # bracket widths one and two steps ago
+    for _ in range(max_steps):
+        r = np.flatnonzero(~found & ~failed)
+        if r.size == 0:
+            break
+        width = np.abs(b[r] - a[r])
+        slow = width > 0.5 * width1[r]
+        lim = np.minimum(0.5, 0.5 * tol_t[r] / width)
+        f = np.clip(np.where(slow, 0.5, frac[r]), lim, 1.0 - lim)
+        xt = a[r] + f * (b[r] - a[r])
+        ft, it = margin(xt, r)
+        steps[r] += 1
+        bad = ~np.isfinite(ft)
+        failed[r[bad]] = True
+        same = (ft >= 0) == (fa[r] >= 0)
+        c[r] = np.where(same, a[r], b[r])
+        fc[r] = np.where(same, fa[r], fb[r])
+        b[r] = np.where(same, b[r], a[r])
+        fb[r] = np.where(same, fb[r], fa[r])
+        ib[r] = np.where(same, ib[r], ia[r])
+        a[r], fa[r], ia[r] = xt, ft, it
+        width1[r], width0[r] = width0[r], width
+        new_width = np.abs(b[r] - a[r])
+        found[r] = ~bad & (new_width <= tol_t[r])
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            xi = (a[r] - b[r]) / (c[r] - b[r])
+            phi = (fa[r] - fb[r]) / (fc[r] - fb[r])
+            iqi = (phi * phi < xi) & ((1.0 - phi) ** 2 < 1.0 - xi)
+            t_iqi = (fa[r] / (fb[r] - fa[r]) * fc[r] / (fb[r] - fc[r])
+                     + (c[r] - a[r]) / (b[r] - a[r]) * fa[r] / (fc[r] - fa[r]) * fb[r] / (fc[r] - fb[r]))
+        frac[r] = np.where(iqi & np.isfinite(t_iqi), t_iqi, 0.5)
+    inside = fa >= 0
+    t_in = np.where(inside, a, b)
+    t_out = np.where(inside, b, a)
+    i_out = np.where(inside, ib, ia)
+    return t_in, t_out, i_out, steps, found & ~failed

@@ -1,5 +1,6 @@
-"""The border search on [G, X] (regula falsi on the mechanism's margin) against a fine bisection,
-and the Hunt kernel's margin and probe that it relies on."""
+"""The border search on [G, X] against a fine bisection: the cheap-margin search verified by the
+model (and its fallback where the cheap margin lies), regula falsi on the model's margin, and the
+Hunt kernel's margin and probe that they rely on."""
 
 from __future__ import annotations
 
@@ -9,6 +10,8 @@ import pytest
 from conftest import HUNT_G, HUNT_LOWER, HUNT_UPPER
 from penalopt.mechanisms import AssemblySettings, HuntPlatform
 from penalopt.mechanisms.base import MechanismResult
+from penalopt.mechanisms.hunt import _LEG_SIDE, _LEG_THETA
+from penalopt.mechanisms.hunt_kernel import margin_designs
 from penalopt.penalty import PenalisedObjective, PenaltySettings
 
 SETTINGS = AssemblySettings(eps={"det": 1e-3})
@@ -22,10 +25,34 @@ class WithoutMargin(HuntPlatform):
     """The same model with its margin and probe hidden: the penalty falls back on halving."""
 
     accepts_probe = False
+    margin = None
 
     def evaluate(self, designs, need_value=True):
         res = super().evaluate(designs, need_value)
         return MechanismResult(res.feasible, res.value, res.raw_value, res.reason, res.nr_iterations, res.conditioning)
+
+
+class WithoutCheapMargin(HuntPlatform):
+    """The same model without its cheap margin: regula falsi on the model's own margin (the
+    search of mechanisms that report a margin from ``evaluate`` only)."""
+
+    margin = None
+
+
+class LyingMargin(HuntPlatform):
+    """The same model whose cheap margin lies: shifted by ``shift`` (moving its root off the
+    border, to either side), or, with ``noise``, replaced by seeded noise of either sign."""
+
+    def __init__(self, *args, shift: float = 0.0, noise: bool = False, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.shift, self.noise = shift, noise
+        self.rng = np.random.default_rng(7)
+
+    def margin(self, designs):
+        m, pose = super().margin(designs)
+        if self.noise:
+            return self.rng.normal(size=m.shape), self.rng.integers(-1, self.workspace.n_poses, m.shape)
+        return m + self.shift, pose
 
 
 def objective(mech, tol: float) -> PenalisedObjective:
@@ -47,24 +74,61 @@ def rays():
     return x[single]
 
 
-def test_border_is_within_tolerance_of_a_fine_bisection(rays):
-    tol = 1e-6
-    fast = objective(hunt(), tol)(rays)
-    fine = objective(WithoutMargin("gdi", SETTINGS, {"grid": 3}), 1e-12)(rays)
+TOL = 1e-6
+
+
+@pytest.fixture(scope="module")
+def fine(rays):
+    """The border of each ray to 1e-12 by plain halving on the model alone (no margin at all)."""
+    return objective(WithoutMargin("gdi", SETTINGS, {"grid": 3}), 1e-12)(rays)
+
+
+def assert_on_border(batch, fine, rays, tol=TOL):
     length = np.sqrt(np.sum(((rays - HUNT_G) / (HUNT_UPPER - HUNT_LOWER)) ** 2, axis=1))
-    t_fast = 1.0 - fast.distance / length
+    t_fast = 1.0 - batch.distance / length
     t_fine = 1.0 - fine.distance / length
     # B' lies on the feasible side within tol (scaled metric) of the border, which the 1e-12
     # bisection pins down to 1e-12; 1e-9 of slack covers the round-off of t·|X − G|
     gap = (t_fine - t_fast) * length
     assert np.all(gap >= -1e-9) and np.all(gap <= tol + 1e-9), gap
-    assert np.all(hunt().evaluate(fast.border).feasible)
-    halving = objective(WithoutMargin("gdi", SETTINGS, {"grid": 3}), tol)(rays)
+    assert np.all(hunt().evaluate(batch.border).feasible)
     # both B' are within tol of the border: the values differ by at most (|∂f/∂d| + s)·tol, and
     # the GDI moves by at most a few hundred % per unit of scaled distance near these borders
-    np.testing.assert_allclose(fast.value, halving.value, rtol=0, atol=1000.0 * tol)
-    # fewer model calls than halving to the same tolerance (halving needs ~21 + 1 here)
-    assert fast.model_calls.mean() < halving.model_calls.mean() - 3, (fast.model_calls.mean(), halving.model_calls.mean())
+    np.testing.assert_allclose(batch.value, fine.value, rtol=0, atol=1000.0 * tol)
+
+
+def test_border_is_within_tolerance_of_a_fine_bisection(rays, fine):
+    fast = objective(hunt(), TOL)(rays)
+    assert_on_border(fast, fine, rays)
+    # the cheap margin's border is the model's here: the call at X, then B' with its value and
+    # the point just outside it (these rays are inside the bounds: no box exit)
+    np.testing.assert_array_equal(fast.model_calls, 3)
+    assert np.all(fast.margin_calls > 2) and np.all(fast.margin_calls <= 2 + 2 * 21), fast.margin_calls
+    halving = objective(WithoutMargin("gdi", SETTINGS, {"grid": 3}), TOL)(rays)
+    assert_on_border(halving, fine, rays)
+    assert halving.model_calls.min() >= 20  # log2(|X − G|/1e-6) halvings + X + the value at B'
+    np.testing.assert_array_equal(halving.margin_calls, 0)
+
+
+def test_regula_falsi_on_the_models_margin_is_within_tolerance(rays, fine):
+    # a mechanism with a margin from evaluate() but no cheap one: today's model search
+    rf = objective(WithoutCheapMargin("gdi", SETTINGS, {"grid": 3}), TOL)(rays)
+    assert_on_border(rf, fine, rays)
+    np.testing.assert_array_equal(rf.margin_calls, 0)
+    halving = objective(WithoutMargin("gdi", SETTINGS, {"grid": 3}), TOL)(rays)
+    assert rf.model_calls.mean() < halving.model_calls.mean() - 3, (rf.model_calls.mean(), halving.model_calls.mean())
+
+
+@pytest.mark.parametrize("lie", [{"shift": 2.0}, {"shift": -0.5}, {"noise": True}],
+                         ids=["root-outside", "root-inside", "noise"])
+def test_a_lying_cheap_margin_falls_back_on_the_model(rays, fine, lie):
+    # shift > 0 puts the cheap root on the infeasible side (the model refuses the inner point),
+    # shift < 0 on the feasible side (the model accepts the outer point), noise anywhere: the
+    # bracket keeps only what the model said, and the model search finishes it
+    batch = objective(LyingMargin("gdi", SETTINGS, {"grid": 3}, **lie), TOL)(rays)
+    assert_on_border(batch, fine, rays)
+    assert np.all(batch.model_calls > 3)  # the verification failed and the search went on
+    assert np.all(batch.margin_calls > 0)
 
 
 def test_margin_sign_is_feasibility():
@@ -101,3 +165,21 @@ def test_probing_a_pose_first_changes_no_answer():
         np.testing.assert_array_equal(probed.feasible, plain.feasible)
         np.testing.assert_array_equal(probed.margin >= 0, plain.margin >= 0)
     assert not plain.feasible.all() and plain.feasible.any()
+
+
+def test_cheap_margin_is_the_models_margin():
+    # the cheap pass must be the very function evaluate() reports (the same closed-form P over all
+    # poses), for the search's sign tests to mean the model's margin; bit for bit, same arithmetic
+    mech = hunt()
+    x = np.vstack([HUNT_G, np.random.default_rng(5).uniform(HUNT_LOWER, HUNT_UPPER, (60, 10))])
+    cheap, pose = mech.margin(x)
+    for need_value in (True, False):
+        np.testing.assert_array_equal(cheap, mech.evaluate(x, need_value=need_value).margin)
+    assert np.all((pose >= 0) & (pose < mech.workspace.n_poses))
+    # the pose reported is where the least P is: the margin of that pose alone is the design's
+    ws = mech.workspace
+    for i in (0, 7, 31):
+        q = pose[i]
+        alone, _ = margin_designs(x[i:i + 1], ws.offsets[q:q + 1].copy(), ws.rotations[q:q + 1].copy(),
+                                  _LEG_THETA, _LEG_SIDE, mech.eps["det"])
+        assert alone[0] == cheap[i]

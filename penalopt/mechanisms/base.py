@@ -219,6 +219,13 @@ class Mechanism:
         """The text of a reason "code@where" (codes this mechanism or every mechanism gives)."""
         return describe_reason(reason, cls.reasons)
 
+    # Optional: ``margin(designs) -> (margin, index)``, the continuous margin ``evaluate`` reports
+    # (≥ 0 feasible, < 0 not), from a cheaper computation than ``evaluate``, and the configuration
+    # where it is least (−1: unknown), for the border search (penalty.py, docs/protocol.md). Its
+    # sign must be feasibility wherever the model's own test agrees with it; the search verifies
+    # its answer with ``evaluate`` and falls back on model calls where they disagree.
+    margin = None
+
     # Optional: ``draw(fig, designs, titles)`` draws each design of the list on the
     # matplotlib Figure ``fig`` (one panel each); a mechanism without it gets no design figure.
     draw = None

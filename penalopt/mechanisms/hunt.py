@@ -24,6 +24,9 @@ from .base import AssemblySettings, Mechanism, MechanismOptions, MechanismResult
 PAIR_ANGLES_DEG = (0.0, 120.0, 240.0)
 _KERNEL_LOCK = threading.Lock()
 SIDES = (+1.0, -1.0)  # j = ±1, the two actuators of a pair
+# per leg (pairs in order, j = +1 first): its pair's angle in rad and its side, as the kernel orders legs
+_LEG_THETA = np.radians(np.repeat(PAIR_ANGLES_DEG, len(SIDES)))
+_LEG_SIDE = np.tile(SIDES, len(PAIR_ANGLES_DEG))
 
 
 @dataclass(frozen=True)
@@ -357,6 +360,18 @@ class HuntPlatform(Mechanism):
         if parts not in cache:
             cache[parts] = split_orders(self.workspace.order, self.workspace.parent, parts)
         return cache[parts]
+
+    def margin(self, designs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The margin ``evaluate`` reports (P/ε² − 1, P the least ∏ cos²γ over the poses) from the
+        closed form alone, and the pose where it is least: no Newton–Raphson, a fraction of a sweep.
+        At a converged Newton–Raphson root det_norm² = P, so its sign is feasibility wherever the
+        sweep converges (the border search verifies it with ``evaluate``; it is never a verdict)."""
+        from .hunt_kernel import margin_designs
+
+        ws = self.workspace
+        designs = np.ascontiguousarray(np.atleast_2d(np.asarray(designs, dtype=float)))
+        with _KERNEL_LOCK:
+            return margin_designs(designs, ws.offsets, ws.rotations, _LEG_THETA, _LEG_SIDE, float(self.eps["det"]))
 
     def _evaluate_chunk(self, designs: np.ndarray, out: MechanismResult, sl: slice, need_value: bool = True) -> None:
         ws = self.workspace

@@ -514,13 +514,15 @@ def _poses(lo, hi, order, home, dz, ax, ux, wx, pv, pj, offsets, rotations, pare
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _closed_form_margin(dz, ux, wx, pv, pj, offsets, rotations):
-    """min over all poses of P = ± ∏ cos²γ (see _margin_of), from the closed form alone: no
-    Newton–Raphson, no continuation, so it is defined (and continuous in the design) even
-    where the sweep stopped at a failing pose. About a tenth of a Newton–Raphson sweep."""
+def _closed_form_least(dz, ux, wx, pv, pj, offsets, rotations):
+    """(P, q): the least over all poses of P = ± ∏ cos²γ (see _margin_of) and the pose q where it
+    is least (−1 if no pose gave a number), from the closed form alone: no Newton–Raphson, no
+    continuation, so it is defined (and continuous in the design) even where the sweep stopped
+    at a failing pose. About a tenth of a Newton–Raphson sweep."""
     zc, li, ls = dz[0], dz[1], dz[2]
     ls2 = ls * ls
     best = math.inf
+    where = -1
     for q in range(offsets.shape[0]):
         rot = rotations[q]
         prod = 1.0
@@ -534,7 +536,41 @@ def _closed_form_margin(dz, ux, wx, pv, pj, offsets, rotations):
         v = prod if closes else -prod
         if v < best:
             best = v
-    return best
+            where = q
+    return best, where
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _closed_form_margin(dz, ux, wx, pv, pj, offsets, rotations):
+    """min over all poses of P = ± ∏ cos²γ (see _closed_form_least)."""
+    return _closed_form_least(dz, ux, wx, pv, pj, offsets, rotations)[0]
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
+def margin_designs(designs, offsets, rotations, theta, side, eps_det):
+    """Per design: (margin, pose) from the closed form alone, margin = _margin_of of the least P
+    over the poses (the margin evaluate_designs reports, NaN for a non-finite design) and pose
+    the one where P is least (−1 where none). No Newton–Raphson: the border search's cheap
+    question, whose root is the border of det ≥ ε wherever the sweep converges. theta, side:
+    each leg's pair angle (rad) and side (±1), in the order evaluate_designs uses."""
+    n = designs.shape[0]
+    margin = np.full(n, np.nan)
+    pose = np.full(n, -1, dtype=np.int64)
+    for d in prange(n):
+        dz = designs[d]
+        finite = True
+        for k in range(dz.shape[0]):
+            if not math.isfinite(dz[k]):
+                finite = False
+        if not finite:
+            continue
+        ax = np.empty((6, 3)); ux = np.empty((6, 3)); wx = np.empty((6, 3))  # noqa: E702
+        pv = np.empty((6, 3)); pj = np.empty((6, 3))  # noqa: E702
+        _geometry(dz, theta, side, ax, ux, wx, pv, pj)
+        p, q = _closed_form_least(dz, ux, wx, pv, pj, offsets, rotations)
+        margin[d] = _margin_of(p, eps_det)
+        pose[d] = q
+    return margin, pose
 
 
 
