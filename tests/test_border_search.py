@@ -12,7 +12,7 @@ from penalopt.mechanisms import AssemblySettings, HuntPlatform
 from penalopt.mechanisms.base import MechanismResult
 from penalopt.mechanisms.hunt import _LEG_SIDE, _LEG_THETA
 from penalopt.mechanisms.hunt_kernel import margin_designs
-from penalopt.penalty import PenalisedObjective, PenaltySettings
+from penalopt.penalty import PenalisedObjective, PenaltySettings, margin_root
 
 SETTINGS = AssemblySettings(eps={"det": 1e-3})
 
@@ -41,18 +41,21 @@ class WithoutCheapMargin(HuntPlatform):
 
 class LyingMargin(HuntPlatform):
     """The same model whose cheap margin lies: shifted by ``shift`` (moving its root off the
-    border, to either side), or, with ``noise``, replaced by seeded noise of either sign."""
+    border, to either side), or, with ``noise``, replaced by seeded noise of either sign;
+    with ``some``, only for the designs whose zc is above 300 mm."""
 
-    def __init__(self, *args, shift: float = 0.0, noise: bool = False, **kwargs):
+    def __init__(self, *args, shift: float = 0.0, noise: bool = False, some: bool = False, **kwargs):
         super().__init__(*args, **kwargs)
-        self.shift, self.noise = shift, noise
+        self.shift, self.noise, self.some = shift, noise, some
         self.rng = np.random.default_rng(7)
 
     def margin(self, designs):
         m, pose = super().margin(designs)
+        lies = designs[:, 0] > 300.0 if self.some else np.ones(len(m), dtype=bool)
         if self.noise:
-            return self.rng.normal(size=m.shape), self.rng.integers(-1, self.workspace.n_poses, m.shape)
-        return m + self.shift, pose
+            m = np.where(lies, self.rng.normal(size=m.shape), m)
+            return m, np.where(lies, self.rng.integers(-1, self.workspace.n_poses, m.shape), pose)
+        return m + np.where(lies, self.shift, 0.0), pose
 
 
 def objective(mech, tol: float) -> PenalisedObjective:
@@ -131,6 +134,21 @@ def test_a_lying_cheap_margin_falls_back_on_the_model(rays, fine, lie):
     assert np.all(batch.margin_calls > 0)
 
 
+def test_rows_of_a_batch_are_searched_independently(rays, fine):
+    # half the rows have a lying cheap margin (their search falls back on the model), half not:
+    # each row's answer is the one it gets alone, bit for bit, whatever else is in its batch
+    obj = objective(LyingMargin("gdi", SETTINGS, {"grid": 3}, shift=-0.5, some=True), TOL)
+    batch = obj(rays)
+    lies = rays[:, 0] > 300.0
+    assert 0 < lies.sum() < len(rays)
+    assert np.all(batch.model_calls[lies] > 3) and np.all(batch.model_calls[~lies] == 3)
+    assert_on_border(batch, fine, rays)
+    for i in range(len(rays)):
+        one = obj(rays[i:i + 1])
+        for name in ("value", "distance", "model_calls", "margin_calls"):
+            assert getattr(one, name)[0] == getattr(batch, name)[i], (i, name)
+
+
 def test_margin_sign_is_feasibility():
     mech = hunt()
     x = np.vstack([HUNT_G, np.random.default_rng(3).uniform(HUNT_LOWER, HUNT_UPPER, (60, 10))])
@@ -183,3 +201,29 @@ def test_cheap_margin_is_the_models_margin():
         alone, _ = margin_designs(x[i:i + 1], ws.offsets[q:q + 1].copy(), ws.rotations[q:q + 1].copy(),
                                   _LEG_THETA, _LEG_SIDE, mech.eps["det"])
         assert alone[0] == cheap[i]
+
+
+@pytest.mark.parametrize("name", ["linear", "curved", "cubic", "step", "kink"])
+def test_margin_root_brackets_an_analytic_root(name):
+    # margins with a known root r: the bracket returned holds it, is shorter than the tolerance,
+    # has the margin's signs at its ends, and took at most about twice a bisection's steps
+    r = np.array([0.3, 1e-4, 0.999, 0.5, 0.123456789])
+    f = {"linear": lambda t, r: r - t,
+         "curved": lambda t, r: 5e4 * (np.exp(-40.0 * t) - np.exp(-40.0 * r)),  # +5e4 at G, tiny near X
+         "cubic": lambda t, r: (r - t) ** 3,
+         "step": lambda t, r: np.where(t <= r, 1.0, -1.0) * (1e-3 + np.abs(r - t)),
+         "kink": lambda t, r: np.where(t < r, 1e4 * (r - t), r - t)}[name]  # slopes 1e4 and 1
+    tol = np.full(r.size, 1e-9)
+    t_in, t_out, _i, steps, found = margin_root(lambda t, k: (f(t, r[k]), np.zeros(k.size, dtype=np.int64)),
+                                                np.zeros(r.size), np.ones(r.size), f(0.0, r), f(1.0, r),
+                                                np.zeros(r.size, dtype=np.int64), tol, 200)
+    assert found.all()
+    assert np.all(t_in <= r) and np.all(r <= t_out) and np.all(t_out - t_in <= tol)
+    assert np.all(f(t_in, r) >= 0) and np.all(f(t_out, r) < 0)
+    assert steps.max() <= 2 * 30 + 2, steps  # log2(1/1e-9) ≈ 30 halvings
+    if name == "curved":  # a smooth margin: interpolation, far fewer steps than halving
+        assert steps.max() <= 15, steps
+    # a row not closed within max_steps is reported as not found (the model search takes it)
+    *_, found5 = margin_root(lambda t, k: (f(t, r[k]), np.zeros(k.size, dtype=np.int64)), np.zeros(r.size),
+                            np.ones(r.size), f(0.0, r), f(1.0, r), np.zeros(r.size, dtype=np.int64), tol, 5)
+    np.testing.assert_array_equal(found5, steps <= 5)
