@@ -269,20 +269,28 @@ def bench_border(rep, quick: bool) -> None:
     """The border search on the paper GA, model calls alone beside the cheap-margin search, one run."""
     from benchmarks.run import verdict
 
-    sec = "11 border search"
+    sec = "12 border search"
     gens = 8 if quick else 60
+    repeats = 1 if quick else 3
     ga_border_run(1, True)  # compile and load the kernels outside the timings
-    runs = {}
-    for label, cheap in (("model calls alone", False), ("cheap margin, verified", True)):
-        runs[label] = r = ga_border_run(gens, cheap)
+    variants = (("model calls alone", False), ("cheap margin, verified", True))
+    runs: dict[str, dict] = {}
+    walls: dict[str, list[float]] = {label: [] for label, _ in variants}
+    for k in range(repeats):  # alternated, A B B A …, so that a change of load hits both
+        for label, cheap in (variants if k % 2 == 0 else variants[::-1]):
+            runs[label] = ga_border_run(gens, cheap)  # the same calls every time (same seed)
+            walls[label].append(runs[label]["wall_s"])
+    for label, _ in variants:
+        r = runs[label]
         rep.add(sec, f"GA {gens} generations, {label}: model calls per infeasible design",
                 f"{r['calls']:.2f}", note=f"10th–90th percentile {r['p10']:.0f}–{r['p90']:.0f}; {r['n_bad']} of "
                 f"{r['n']} designs infeasible; margin-only calls per infeasible design {r['margin_per_bad']:.1f}")
-        rep.add(sec, f"GA {gens} generations, {label}: wall", f"{r['wall_s']:.1f} s",
-                note=f"{r['model_calls']} model calls, best GDI {r['best']:.4f} %")
+        rep.add(sec, f"GA {gens} generations, {label}: wall", f"{statistics.median(walls[label]):.1f} s",
+                note=f"median of {repeats} ({', '.join(f'{w:.1f}' for w in walls[label])}); {r['model_calls']} model "
+                     f"calls, best GDI {r['best']:.4f} %")
     before, after = runs["model calls alone"], runs["cheap margin, verified"]
-    rep.add(sec, "GA wall, cheap margin / model calls alone", f"{after['wall_s'] / before['wall_s']:.2f}×", "< 1",
-            verdict(after["wall_s"] < before["wall_s"]),
+    ratio = statistics.median(walls["cheap margin, verified"]) / statistics.median(walls["model calls alone"])
+    rep.add(sec, "GA wall, cheap margin / model calls alone", f"{ratio:.2f}×", "< 1", verdict(ratio < 1),
             note=f"model calls per infeasible design {before['calls']:.2f} → {after['calls']:.2f}")
 
 
