@@ -381,7 +381,7 @@ class PenalisedObjective:
             f_lo[r] = np.where(ok, res.value, f_lo[r])
             have_f[r] |= ok
             t_lo[r] = np.where(ok, t_in[ask], t_lo[r])
-            m_lo[r] = np.where(ok & (res.margin >= 0), res.margin, m_lo[r])
+            m_lo[r] = np.where(ok, np.where(res.margin >= 0, res.margin, np.nan), m_lo[r])
             t_hi[r] = np.where(ok, t_hi[r], t_in[ask])
             m_hi[r] = np.where(ok, m_hi[r], np.where(res.margin < 0, res.margin, np.nan))
             probe[r] = np.where(ok, probe[r], res.fail_index)
