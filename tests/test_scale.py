@@ -126,3 +126,33 @@ def test_the_hunt_kernel_can_be_called_from_several_threads():
     for t in threads:
         t.join()
     assert len(values) == 3 * 10 * 4 and set(values) == {expected}  # bit-identical in every thread
+
+
+def _evaluate_in_child(queue, mech, x):
+    queue.put((mech.evaluate(x).value.tolist(), mech.evaluate(x[:1]).value.tolist(), mech.margin(x)[0].tolist()))
+
+
+def test_a_child_forked_after_the_threaded_kernels_ran_evaluates_the_same():
+    """GNU OpenMP (the threading layer where numba has it) aborts a forked child that launches a
+    parallel kernel once the parent has used it ("fork() called from a process already using GNU
+    OpenMP"); a user's fork-based pool must still work: the child runs the serial kernels, with
+    the same values bit for bit (batch, single design, margin)."""
+    import multiprocessing
+
+    import numpy as np
+
+    from penalopt.mechanisms import AssemblySettings, HuntPlatform
+
+    mech = HuntPlatform("gdi", AssemblySettings(eps={"det": 1e-3}), {"grid": 3})
+    g = np.array([300.0, 200.0, 200.0, 100.0, 100.0, 50.0, 10.0, 10.0, 10.0, 0.01])
+    x = np.vstack([g, g * 1.01, g * [1, 1, 1, 1, 1, 1, 1, 6, 1, 1]])  # the last one does not assemble
+    expected = (mech.evaluate(x).value.tolist(), mech.evaluate(x[:1]).value.tolist(), mech.margin(x)[0].tolist())
+    ctx = multiprocessing.get_context("fork")
+    queue = ctx.Queue()
+    child = ctx.Process(target=_evaluate_in_child, args=(queue, mech, x))
+    child.start()
+    child.join(240)  # the serial kernels compile in the child (not cached on disk): seconds
+    assert child.exitcode == 0
+    got = queue.get(timeout=5)
+    np.testing.assert_array_equal(np.array(got[0]), np.array(expected[0]))
+    assert got[1] == expected[1] and got[2] == expected[2]

@@ -319,27 +319,27 @@ class HuntPlatform(Mechanism):
     def _evaluate_compiled(self, designs: np.ndarray, need_value: bool, probe: np.ndarray | None = None) -> MechanismResult:
         import numba
 
-        from .hunt_kernel import DET_FAIL, evaluate_design_split, evaluate_designs
+        from .hunt_kernel import DET_FAIL, evaluate_design_split, evaluate_designs, forked, serial
 
         ws = self.workspace
         n = designs.shape[0]
         probe = np.full(n, -1, dtype=np.int64) if probe is None else np.asarray(probe, dtype=np.int64).reshape(n)
         common = (self.options["solver"] == "newton", int(self.settings.iter_max), float(self.settings.nr_tol),
                   float(self.eps["det"]), bool(need_value), np.ascontiguousarray(probe))
-        # numba's work-queue threading layer aborts the process if two threads launch
-        # parallel kernels at once (e.g. a Dask worker with several threads): one at a time
+        args = (np.ascontiguousarray(designs), ws.offsets, ws.rotations, ws.order, ws.parent)
+        # numba's work-queue threading layer (the fallback where OpenMP is missing) aborts the process
+        # if two threads launch parallel kernels at once (e.g. a Dask worker with several threads)
         with _KERNEL_LOCK:
-            threads = numba.get_num_threads()
-            if n == 1 and threads > 1:
+            if forked():  # a child forked from this process: the threaded kernels must not run here
+                feasible, code, pose, iters, det_min, assembled, gdi, margin = serial(evaluate_designs)(*args, *common)
+            elif n == 1 and numba.get_num_threads() > 1:
                 # one design (the simplex's trial points, a border search's steps): its poses are
                 # shared among the threads instead, with the same outputs bit for bit
-                split, split_len = self._split_orders(threads)
+                split, split_len = self._split_orders(numba.get_num_threads())
                 feasible, code, pose, iters, det_min, assembled, gdi, margin = evaluate_design_split(
-                    np.ascontiguousarray(designs), ws.offsets, ws.rotations, ws.order, ws.parent, split, split_len,
-                    *common)
+                    *args, split, split_len, *common)
             else:
-                feasible, code, pose, iters, det_min, assembled, gdi, margin = evaluate_designs(
-                    np.ascontiguousarray(designs), ws.offsets, ws.rotations, ws.order, ws.parent, *common)
+                feasible, code, pose, iters, det_min, assembled, gdi, margin = evaluate_designs(*args, *common)
         reason = np.full(n, "", dtype=object)
         for i in np.flatnonzero(~feasible):
             if pose[i] < 0:
@@ -366,12 +366,13 @@ class HuntPlatform(Mechanism):
         closed form alone, and the pose where it is least: no Newton–Raphson, a fraction of a sweep.
         At a converged Newton–Raphson root det_norm² = P, so its sign is feasibility wherever the
         sweep converges (the border search verifies it with ``evaluate``; it is never a verdict)."""
-        from .hunt_kernel import margin_designs
+        from .hunt_kernel import forked, margin_designs, serial
 
+        kernel = serial(margin_designs) if forked() else margin_designs
         ws = self.workspace
         designs = np.ascontiguousarray(np.atleast_2d(np.asarray(designs, dtype=float)))
         with _KERNEL_LOCK:
-            return margin_designs(designs, ws.offsets, ws.rotations, _LEG_THETA, _LEG_SIDE, float(self.eps["det"]))
+            return kernel(designs, ws.offsets, ws.rotations, _LEG_THETA, _LEG_SIDE, float(self.eps["det"]))
 
     def _evaluate_chunk(self, designs: np.ndarray, out: MechanismResult, sl: slice, need_value: bool = True) -> None:
         ws = self.workspace

@@ -31,11 +31,39 @@ import numba
 import numpy as np
 from numba import njit, prange
 
-if "NUMBA_THREADING_LAYER" not in os.environ:
-    # numba's own work queue, not OpenMP: GNU OpenMP threads spin while they wait, and on a
-    # shared 2-core machine the spinning thread starves the one doing the work (a single
-    # design took 10x longer). The work queue sleeps instead. NUMBA_THREADING_LAYER overrides.
+
+def _choose_threading_layer() -> str:
+    """OpenMP with passive waiting where numba has it, else numba's own work queue.
+
+    Measured on a 2-core machine, one design shared between the two threads with ~0.3 ms of
+    Python between calls (the simplex's pattern), per call: OpenMP passive 0.58 ms idle and
+    0.97 ms beside a CPU-bound process; the work queue 1.13 / 0.98 ms (its sleeping worker wakes
+    slowly, so the split gained little); OpenMP's default spin-then-sleep 0.54 / 1.67 ms mean
+    (and 7.7 ms for a design on one thread, the spinning worker starving it). So OpenMP, told
+    not to spin (OMP_WAIT_POLICY=PASSIVE). GNU OpenMP is not fork-safe: see ``forked``.
+    NUMBA_THREADING_LAYER (and OMP_WAIT_POLICY) set by the user win.
+    """
+    import importlib.util
+
+    if "NUMBA_THREADING_LAYER" in os.environ:
+        return os.environ["NUMBA_THREADING_LAYER"]
+    if importlib.util.find_spec("numba.np.ufunc.omppool") is not None:
+        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # read by libgomp when it loads, at the first launch
+        numba.config.THREADING_LAYER = "omp"
+        return "omp"
     numba.config.THREADING_LAYER = "workqueue"
+    return "workqueue"
+
+
+LAYER = _choose_threading_layer()
+_PARENT_PID = os.getpid()
+
+
+def forked() -> bool:
+    """True in a child forked from this process: a parallel kernel must not run there (GNU
+    OpenMP, once used, aborts a forked child that launches it), so callers use the serial
+    variants (``serial``) instead. Spawned processes import afresh and are not affected."""
+    return os.getpid() != _PARENT_PID
 
 # failure codes per design (first failing pose, in pose index order)
 OK, NR_FAIL, DET_FAIL = 0, 1, 2
@@ -828,3 +856,15 @@ def evaluate_design_split(designs, offsets, rotations, order, parent, split, spl
 def _fails(q, conv, det_norm, eps_det, stop_mode):
     """Whether pose q stops a sweep in this mode (see _poses)."""
     return (stop_mode == 1 and not conv[q]) or (stop_mode == 2 and not (conv[q] and det_norm[q] >= eps_det))
+
+
+_SERIAL: dict = {}
+
+
+def serial(kernel):
+    """The same kernel compiled without threads (prange runs as range): identical outputs, for
+    forked children (``forked``). Compiled on first use in the process, not cached on disk
+    (numba's cache would file it under the same name as the threaded kernel)."""
+    if kernel.__name__ not in _SERIAL:
+        _SERIAL[kernel.__name__] = njit(error_model="numpy")(kernel.py_func)
+    return _SERIAL[kernel.__name__]
