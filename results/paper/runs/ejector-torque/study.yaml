@@ -39,6 +39,8 @@ penalty:
   eps:
     jv: 0.006
     ju: 0.001
+    det_scaled: 0.001
+    global: 0.001
   iter_max: 20
   nr_tol: 1.0e-10
   extension: linear
