@@ -88,6 +88,23 @@ def _throughput(config: str, spread: float, seed: int, repeats: int) -> dict:
     return out
 
 
+def _vm_hwm_kb() -> int | None:
+    """This process's own peak resident set (VmHWM, Linux), or None.
+
+    Not ru_maxrss: Linux carries ru_maxrss over fork and execve, so a child started from a
+    large parent (the benchmark's own process, ~360 MB after the throughput section) reports
+    the parent's size as its own peak. VmHWM belongs to the address space, which execve replaces.
+    """
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1])
+    except OSError:
+        return None
+    return None
+
+
 def main(argv: list[str]) -> None:
     kind = argv[0]
     if kind == "study":
@@ -99,6 +116,7 @@ def main(argv: list[str]) -> None:
     else:
         raise SystemExit(f"unknown child task {kind!r}")
     out["maxrss_self_kb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    out["vmhwm_kb"] = _vm_hwm_kb()
     out["maxrss_children_kb"] = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     print(json.dumps(out))
 

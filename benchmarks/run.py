@@ -308,7 +308,6 @@ def bench_ga(rep: Report, quick: bool) -> None:
     try:
         overrides = ["optimizer.population=200", f"optimizer.max_generations={gens}", "optimizer.stall_generations=null",
                      "optimizer.max_evaluations=null"]
-        before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
         out, wall, rss_children, tail = run_child(["study", str(CONFIGS / "hunt-ga.yaml"), str(folder), *overrides])
         if "error" in out:
             rep.add(sec, "paper-size GA", "failed", "≤ 40 s", "not met", note=out["error"][-300:])
@@ -335,12 +334,17 @@ def bench_ga(rep: Report, quick: bool) -> None:
     rep.add(sec, "best GDI", f"{out['best_value']:.2f} %", "" if quick else "≥ 58.0 %",
             "" if quick else verdict(out["best_value"] >= 58.0),
             note=f"model calls per infeasible design {calls_bad[0]:.2f} ({calls_bad[1]} infeasible evaluations)")
-    rss_mb = rss_children / 1024.0
-    contaminated = before >= rss_children and before > 0
-    rep.add(sec, "peak memory (ru_maxrss of the child)", f"{rss_mb:.0f} MB", "≤ 250 MB", verdict(rss_mb <= 250),
-            note=f"the child's own RUSAGE_SELF: {out['maxrss_self_kb'] / 1024:.0f} MB; "
+    # VmHWM, the child's own address space's peak: ru_maxrss (self or children) carries the size of
+    # the process that forked the child over execve, i.e. this benchmark's own ~360 MB once the
+    # throughput section has run (see _child._vm_hwm_kb)
+    hwm_kb = out.get("vmhwm_kb")
+    peak_mb = (hwm_kb if hwm_kb else rss_children) / 1024.0
+    rep.add(sec, "peak memory (VmHWM of the child)" if hwm_kb else "peak memory (ru_maxrss of the child)",
+            f"{peak_mb:.0f} MB", "≤ 250 MB", verdict(peak_mb <= 250),
+            note=f"ru_maxrss as the child reports it {out['maxrss_self_kb'] / 1024:.0f} MB, which Linux carries over "
+                 f"execve from the process that forked it (this benchmark: "
+                 f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB); "
                  + (f"measured on {gens} generations; " if quick else "")
-                 + ("(an earlier child was larger) " if contaminated else "")
                  + f"journal on disk {journal_mb:.0f} MB")
 
 
