@@ -159,16 +159,22 @@ def bench_costmodel(rep, quick: bool) -> None:
     ops = ops_per_pose(st["updates_per_pose"])
     threads = numba.get_num_threads()
     rep.add(sec, "peak, scalar arithmetic of the kernel's kind", f"{peak / 1e9:.2f} G op/s per thread", note=how)
+    # (label, seconds per pose, operations, threads the time was measured with): the first three are
+    # wall time per pose of a batch on all threads, so they compare with the peak of all threads
     rows = [
-        ("closure, closed form", st["closed_form"], OPS_CLOSED_FORM),
-        (f"closure, Newton–Raphson, legs in lockstep ({st['updates_per_pose']:.1f} updates per pose)", st["newton"], ops["closure"]),
-        ("value: Jacobian rows, LC, M Mᵀ, extreme eigenvalues", st["value"], ops["value"]),
-        ("of which the extreme eigenvalues: Householder + Laguerre (20 000 matrices alone)", st["eig"], OPS_EIG),
+        ("closure, closed form", st["closed_form"], OPS_CLOSED_FORM, threads),
+        (f"closure, Newton–Raphson, legs in lockstep ({st['updates_per_pose']:.1f} updates per pose)", st["newton"],
+         ops["closure"], threads),
+        ("value: Jacobian rows, LC, M Mᵀ, extreme eigenvalues", st["value"], ops["value"], threads),
+        ("of which the extreme eigenvalues: Householder + Laguerre (20 000 matrices alone, one thread)", st["eig"],
+         OPS_EIG, 1),
     ]
-    for label, t, n_ops in rows:
+    for label, t, n_ops, n_threads in rows:
+        where = (f"wall per pose and design of a batch of {st['n_designs']} on {n_threads} thread(s)" if n_threads > 1
+                 else "one thread")
         rep.add(sec, f"per pose: {label}", f"{t * 1e6:.3f} µs",
-                note=f"{n_ops:.0f} operations: {n_ops / t / 1e9:.2f} G op/s, {100 * n_ops / t / peak:.0f} % of the "
-                     f"peak; wall per pose and design with {threads} thread(s) over {st['n_designs']} designs")
+                note=f"{n_ops:.0f} operations: {n_ops / t / 1e9:.2f} G op/s, {100 * n_ops / t / (peak * n_threads):.0f} % "
+                     f"of the peak of {n_threads} thread(s); {where}")
     pose_ops = ops["pose"]
     rep.add(sec, "operations per pose (closure + value)", f"{pose_ops:.0f}",
             note="counted from the kernel's code (benchmarks/cost_model.py)")
