@@ -136,3 +136,50 @@ def test_degenerate_inputs_give_the_fallbacks():
     z[:] = _with_spectrum(rng, np.array([[-0.5, 0.01, 0.3, 0.5, 0.7, 1.0]]))[0]
     lo, hi = _sym_eig_extremes(z, d, e)
     assert lo <= 0.0 and hi == pytest.approx(1.0, rel=1e-14)
+
+
+def _laguerre_to_a_negligible_step(d, e2, x, n=6, cap=40):
+    """One Laguerre chain on det(T − x) (the kernel's recurrence) until the step itself is below
+    round-off: the reference the predicted stop of _laguerre_extremes is held to."""
+    for _ in range(cap):
+        p, p0, dp, dp0, ddp, ddp0 = d[0] - x, 1.0, -1.0, 0.0, 0.0, 0.0
+        for i in range(1, n):
+            a = d[i] - x
+            p, p0, dp, dp0, ddp, ddp0 = a * p - e2[i - 1] * p0, p, a * dp - p - e2[i - 1] * dp0, dp, \
+                a * ddp - 2.0 * dp - e2[i - 1] * ddp0, ddp
+        if p == 0.0:  # x is the root
+            return x
+        g = dp / p
+        h = g * g - ddp / p
+        rad = np.sqrt(max(0.0, (n - 1) * (n * h - g * g)))
+        step = n / (g + rad if g >= 0.0 else g - rad)
+        x -= step
+        if not (abs(step) > 2.0 * EPS * abs(x) and abs(step) > 8.0 * EPS):
+            return x
+    return np.nan
+
+
+def test_predicted_stop_gives_the_extremes_of_a_run_to_a_negligible_step():
+    # the kernel stops a chain where the next step is predicted (cubic rate) to be below
+    # round-off; the chain run on until the step itself is that small must land within a few ε
+    # of it (T scaled to ‖T‖ ~ 1 as _sym_eig_extremes does: 4 ε absolute, λ_max 4 ε relative)
+    rng = np.random.default_rng(23)
+    fam = _family(rng, 300)
+    mats = np.concatenate([fam["random M Mᵀ"], fam["spread spectrum"], fam["near-singular"]])
+    z = np.empty((6, 6))
+    d = np.empty(6)
+    e = np.empty(6)
+    checked = 0
+    for b in mats:
+        z[:] = b
+        _tridiagonalise(z, d, e)
+        s = 2.0 ** -np.frexp(np.abs(np.concatenate([d, e])).max())[1]
+        ds, e2 = d * s, (e * s) ** 2
+        upper = np.max(d + np.abs(e) + np.abs(np.r_[0.0, e[:5]])) * s
+        lo, hi, ok = _laguerre_extremes(ds, e2, upper, 12)
+        if not ok or lo == 0.0:
+            continue
+        checked += 1
+        assert abs(lo - _laguerre_to_a_negligible_step(ds, e2, 0.0)) <= 4 * EPS
+        assert abs(hi - _laguerre_to_a_negligible_step(ds, e2, upper)) <= 4 * EPS * hi
+    assert checked >= 0.9 * len(mats) - len(fam["near-singular"])

@@ -83,24 +83,31 @@ _SAFMIN = 2.2250738585072014e-308
 def _tridiagonalise(z, d, e):
     """Householder reduction of the symmetric 6×6 z (overwritten) to tridiagonal form:
     diagonal d[0:6], sub-diagonal e[0:5] (e[5] = 0); eigenvalues only (tred2 without the
-    accumulation of the transformations). Divisions by the row's scale and by h are done as
-    multiplications by their reciprocals (one division each per row): the results move in the
-    last bits only."""
+    accumulation of the transformations). A row is scaled by the sum of its magnitudes (tred2's
+    guard against under- and overflow of h) only where its sum of squares is outside [1e-150,
+    1e150]; divisions by that scale and by h are multiplications by their reciprocals (one
+    division each per row). Either change moves the results in the last bits only."""
     n = 6
     for i in range(n - 1, 0, -1):
         l = i - 1
         h = 0.0
-        scale = 0.0
         if l > 0:
             for k in range(i):
-                scale += abs(z[i, k])
+                h += z[i, k] * z[i, k]
+            scale = 1.0
+            if not (h > 1e-150 and h < 1e150):  # zero, tiny, huge (or not a number): tred2's scaling
+                scale = 0.0
+                for k in range(i):
+                    scale += abs(z[i, k])
+                h = 0.0
+                if scale != 0.0:
+                    inv_scale = 1.0 / scale  # one division per row, not one per element
+                    for k in range(i):
+                        z[i, k] *= inv_scale
+                        h += z[i, k] * z[i, k]
             if scale == 0.0:
                 e[i] = z[i, l]
             else:
-                inv_scale = 1.0 / scale  # one division per row, not one per element
-                for k in range(i):
-                    z[i, k] *= inv_scale
-                    h += z[i, k] * z[i, k]
                 f = z[i, l]
                 g = -math.sqrt(h) if f >= 0.0 else math.sqrt(h)
                 e[i] = scale * g
