@@ -79,6 +79,55 @@ _EPS2 = 0.25 * _EPS * _EPS  # the square of the unit round-off, as LAPACK's dste
 _SAFMIN = 2.2250738585072014e-308
 
 
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _householder_row(z, e, i):
+    """Step i of _tridiagonalise (row i annihilated left of its sub-diagonal); inlined with i a
+    constant, so that the compiler can unroll its short loops."""
+    l = i - 1
+    h = 0.0
+    if l > 0:
+        for k in range(i):
+            h += z[i, k] * z[i, k]
+        scale = 1.0
+        if not (h > 1e-150 and h < 1e150):  # zero, tiny, huge (or not a number): tred2's scaling
+            scale = 0.0
+            for k in range(i):
+                scale += abs(z[i, k])
+            h = 0.0
+            if scale != 0.0:
+                inv_scale = 1.0 / scale  # one division per row, not one per element
+                for k in range(i):
+                    z[i, k] *= inv_scale
+                    h += z[i, k] * z[i, k]
+        if scale == 0.0:
+            e[i] = z[i, l]
+        else:
+            f = z[i, l]
+            g = -math.sqrt(h) if f >= 0.0 else math.sqrt(h)
+            e[i] = scale * g
+            h -= f * g
+            z[i, l] = f - g
+            inv_h = 1.0 / h
+            f = 0.0
+            for j in range(i):
+                g = 0.0
+                for k in range(j + 1):
+                    g += z[j, k] * z[i, k]
+                for k in range(j + 1, i):
+                    g += z[k, j] * z[i, k]
+                e[j] = g * inv_h
+                f += e[j] * z[i, j]
+            hh = 0.5 * f * inv_h
+            for j in range(i):
+                f = z[i, j]
+                g = e[j] - hh * f
+                e[j] = g
+                for k in range(j + 1):
+                    z[j, k] -= f * e[k] + g * z[i, k]
+    else:
+        e[i] = z[i, l]
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def _tridiagonalise(z, d, e):
     """Householder reduction of the symmetric 6×6 z (overwritten) to tridiagonal form:
@@ -88,50 +137,11 @@ def _tridiagonalise(z, d, e):
     1e150]; divisions by that scale and by h are multiplications by their reciprocals (one
     division each per row). Either change moves the results in the last bits only."""
     n = 6
-    for i in range(n - 1, 0, -1):
-        l = i - 1
-        h = 0.0
-        if l > 0:
-            for k in range(i):
-                h += z[i, k] * z[i, k]
-            scale = 1.0
-            if not (h > 1e-150 and h < 1e150):  # zero, tiny, huge (or not a number): tred2's scaling
-                scale = 0.0
-                for k in range(i):
-                    scale += abs(z[i, k])
-                h = 0.0
-                if scale != 0.0:
-                    inv_scale = 1.0 / scale  # one division per row, not one per element
-                    for k in range(i):
-                        z[i, k] *= inv_scale
-                        h += z[i, k] * z[i, k]
-            if scale == 0.0:
-                e[i] = z[i, l]
-            else:
-                f = z[i, l]
-                g = -math.sqrt(h) if f >= 0.0 else math.sqrt(h)
-                e[i] = scale * g
-                h -= f * g
-                z[i, l] = f - g
-                inv_h = 1.0 / h
-                f = 0.0
-                for j in range(i):
-                    g = 0.0
-                    for k in range(j + 1):
-                        g += z[j, k] * z[i, k]
-                    for k in range(j + 1, i):
-                        g += z[k, j] * z[i, k]
-                    e[j] = g * inv_h
-                    f += e[j] * z[i, j]
-                hh = 0.5 * f * inv_h
-                for j in range(i):
-                    f = z[i, j]
-                    g = e[j] - hh * f
-                    e[j] = g
-                    for k in range(j + 1):
-                        z[j, k] -= f * e[k] + g * z[i, k]
-        else:
-            e[i] = z[i, l]
+    _householder_row(z, e, 5)
+    _householder_row(z, e, 4)
+    _householder_row(z, e, 3)
+    _householder_row(z, e, 2)
+    _householder_row(z, e, 1)
     for i in range(n):
         d[i] = z[i, i]
     for i in range(1, n):
