@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates results/paper/: the runs behind the paper's Tables I–III, their comparison tables
-# and the figures. About 11 minutes on a 2-core machine. Run from anywhere, after `pip install -e .`.
+# and the figures. About 4 minutes on a 2-core machine. Run from anywhere, after `pip install -e .`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out=results/paper
