@@ -6,11 +6,10 @@ side. See gradient.py for the stencil and lbfgsb.py for the bounded variant.
 
 from __future__ import annotations
 
-import numpy as np
 from pydantic import Field
 
-from .base import OptimizerOutcome, Problem, register
-from .gradient import GradientOptions, run_quasi_newton
+from .base import register
+from .gradient import GradientOptions, QuasiNewton
 
 
 class BFGSOptions(GradientOptions):
@@ -18,18 +17,10 @@ class BFGSOptions(GradientOptions):
 
 
 @register
-class BFGS:
+class BFGS(QuasiNewton):
     name = "bfgs"
     Options = BFGSOptions
-    population_at_once = False
-    rank_based = False  # differences of costs matter: no +inf, no feasibility order
-    self_terminating = True
+    method = "BFGS"
 
-    def __init__(self, options: BFGSOptions):
-        self.options = options
-
-    def run(self, problem: Problem, rng: np.random.Generator) -> OptimizerOutcome:
-        o = self.options
-        reason, restarts, messages = run_quasi_newton(problem, o, "BFGS", {"gtol": o.gtol, "xrtol": o.xrtol}, None)
-        problem.stop_reason = reason
-        return OptimizerOutcome(stop_reason=reason, restarts=restarts, extra={"scipy": messages})
+    def scipy_options(self) -> dict:
+        return {"gtol": self.options.gtol, "xrtol": self.options.xrtol}

@@ -22,13 +22,13 @@ cost by less than ``restart_tol`` (relative) ends the run.
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import Field
 from scipy.optimize import minimize
 
-from .base import OptimizerOptions, Problem
+from .base import OptimizerOptions, OptimizerOutcome, Problem
 
 
 class GradientOptions(OptimizerOptions):
@@ -123,3 +123,28 @@ def run_quasi_newton(problem: Problem, options: GradientOptions, method: str, me
     return "converged", restarts, messages
 
 
+
+
+class QuasiNewton:
+    """What the scipy quasi-Newton optimisers share: a subclass names scipy's ``method``, the
+    options it passes (``scipy_options``) and, if it keeps to the box, its ``bounds``."""
+
+    method: ClassVar[str]
+    population_at_once = False
+    rank_based = False  # differences of costs matter: no +inf, no feasibility order
+    self_terminating = True
+
+    def __init__(self, options: GradientOptions):
+        self.options = options
+
+    def scipy_options(self) -> dict[str, Any]:
+        raise NotImplementedError
+
+    def bounds(self, problem: Problem) -> list[tuple[float, float]] | None:
+        return None
+
+    def run(self, problem: Problem, rng: np.random.Generator) -> OptimizerOutcome:
+        reason, restarts, messages = run_quasi_newton(problem, self.options, self.method, self.scipy_options(),
+                                                      self.bounds(problem))
+        problem.stop_reason = reason
+        return OptimizerOutcome(stop_reason=reason, restarts=restarts, extra={"scipy": messages})

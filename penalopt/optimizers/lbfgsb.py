@@ -9,11 +9,10 @@ unit coordinates; with ``false`` the penalty handles the bounds too.
 
 from __future__ import annotations
 
-import numpy as np
 from pydantic import Field
 
-from .base import OptimizerOutcome, Problem, register
-from .gradient import GradientOptions, run_quasi_newton
+from .base import Problem, register
+from .gradient import GradientOptions, QuasiNewton
 
 
 class LBFGSBOptions(GradientOptions):
@@ -23,20 +22,14 @@ class LBFGSBOptions(GradientOptions):
 
 
 @register
-class LBFGSB:
+class LBFGSB(QuasiNewton):
     name = "lbfgsb"
     Options = LBFGSBOptions
-    population_at_once = False
-    rank_based = False  # differences of costs matter: no +inf, no feasibility order
-    self_terminating = True
+    method = "L-BFGS-B"
 
-    def __init__(self, options: LBFGSBOptions):
-        self.options = options
-
-    def run(self, problem: Problem, rng: np.random.Generator) -> OptimizerOutcome:
+    def scipy_options(self) -> dict:
         o = self.options
-        bounds = [(0.0, 1.0)] * problem.dim if o.bounds else None
-        reason, restarts, messages = run_quasi_newton(
-            problem, o, "L-BFGS-B", {"maxcor": o.maxcor, "ftol": o.ftol, "gtol": o.gtol, "maxfun": 10**9}, bounds)
-        problem.stop_reason = reason
-        return OptimizerOutcome(stop_reason=reason, restarts=restarts, extra={"scipy": messages})
+        return {"maxcor": o.maxcor, "ftol": o.ftol, "gtol": o.gtol, "maxfun": 10**9}
+
+    def bounds(self, problem: Problem) -> list[tuple[float, float]] | None:
+        return [(0.0, 1.0)] * problem.dim if self.options.bounds else None
