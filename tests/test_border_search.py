@@ -10,7 +10,6 @@ import pytest
 from conftest import HUNT_G, HUNT_LOWER, HUNT_UPPER
 from penalopt.mechanisms import AssemblySettings, HuntPlatform
 from penalopt.mechanisms.base import MechanismResult
-from penalopt.mechanisms.hunt import _LEG_SIDE, _LEG_THETA
 from penalopt.mechanisms.hunt_kernel import margin_designs
 from penalopt.penalty import PenalisedObjective, PenaltySettings, margin_root
 
@@ -199,7 +198,7 @@ def test_cheap_margin_is_the_models_margin():
     for i in (0, 7, 31):
         q = pose[i]
         alone, _ = margin_designs(x[i:i + 1], ws.offsets[q:q + 1].copy(), ws.rotations[q:q + 1].copy(),
-                                  _LEG_THETA, _LEG_SIDE, mech.eps["det"])
+                                  mech.eps["det"])
         assert alone[0] == cheap[i]
 
 

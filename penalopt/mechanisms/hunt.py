@@ -24,9 +24,6 @@ from .base import AssemblySettings, Mechanism, MechanismOptions, MechanismResult
 PAIR_ANGLES_DEG = (0.0, 120.0, 240.0)
 _KERNEL_LOCK = threading.Lock()
 SIDES = (+1.0, -1.0)  # j = ±1, the two actuators of a pair
-# per leg (pairs in order, j = +1 first): its pair's angle in rad and its side, as the kernel orders legs
-_LEG_THETA = np.radians(np.repeat(PAIR_ANGLES_DEG, len(SIDES)))
-_LEG_SIDE = np.tile(SIDES, len(PAIR_ANGLES_DEG))
 
 
 @dataclass(frozen=True)
@@ -372,7 +369,7 @@ class HuntPlatform(Mechanism):
         ws = self.workspace
         designs = np.ascontiguousarray(np.atleast_2d(np.asarray(designs, dtype=float)))
         with _KERNEL_LOCK:
-            return kernel(designs, ws.offsets, ws.rotations, _LEG_THETA, _LEG_SIDE, float(self.eps["det"]))
+            return kernel(designs, ws.offsets, ws.rotations, float(self.eps["det"]))
 
     def _evaluate_chunk(self, designs: np.ndarray, out: MechanismResult, sl: slice, need_value: bool = True) -> None:
         ws = self.workspace

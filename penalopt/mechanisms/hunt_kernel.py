@@ -618,12 +618,11 @@ def _closed_form_margin(dz, ux, wx, pv, pj, offsets, rotations):
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def margin_designs(designs, offsets, rotations, theta, side, eps_det):
+def margin_designs(designs, offsets, rotations, eps_det):
     """Per design: (margin, pose) from the closed form alone, margin = _margin_of of the least P
     over the poses (the margin evaluate_designs reports, NaN for a non-finite design) and pose
     the one where P is least (−1 where none). No Newton–Raphson: the border search's cheap
-    question, whose root is the border of det ≥ ε wherever the sweep converges. theta, side:
-    each leg's pair angle (rad) and side (±1), in the order evaluate_designs uses."""
+    question, whose root is the border of det ≥ ε wherever the sweep converges."""
     n = designs.shape[0]
     margin = np.full(n, np.nan)
     pose = np.full(n, -1, dtype=np.int64)
@@ -635,9 +634,7 @@ def margin_designs(designs, offsets, rotations, theta, side, eps_det):
                 finite = False
         if not finite:
             continue
-        ax = np.empty((6, 3)); ux = np.empty((6, 3)); wx = np.empty((6, 3))  # noqa: E702
-        pv = np.empty((6, 3)); pj = np.empty((6, 3))  # noqa: E702
-        _geometry(dz, theta, side, ax, ux, wx, pv, pj)
+        _ax, ux, wx, pv, pj = _leg_geometry(dz)
         p, q = _closed_form_least(dz, ux, wx, pv, pj, offsets, rotations)
         margin[d] = _margin_of(p, eps_det)
         pose[d] = q
@@ -698,8 +695,8 @@ def _summarise(d, designs, order, conv, det_norm, inv_kappa, iters, eps_det, nee
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _design_arrays(dz, npose):
-    """One design's leg geometry (see _geometry) and its per-pose work arrays."""
+def _leg_geometry(dz):
+    """One design's leg geometry (see _geometry): axes e, crank-plane basis û, ŵ, pivots A, joints p."""
     theta = np.empty(6)  # base angle θ_i and side j = ±1 of each actuator: three pairs, 120° apart
     side = np.empty(6)
     for k in range(3):
@@ -709,6 +706,13 @@ def _design_arrays(dz, npose):
     ax = np.empty((6, 3)); ux = np.empty((6, 3)); wx = np.empty((6, 3))  # noqa: E702
     pv = np.empty((6, 3)); pj = np.empty((6, 3))  # noqa: E702
     _geometry(dz, theta, side, ax, ux, wx, pv, pj)
+    return ax, ux, wx, pv, pj
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _design_arrays(dz, npose):
+    """One design's leg geometry and its per-pose work arrays."""
+    ax, ux, wx, pv, pj = _leg_geometry(dz)
     return (ax, ux, wx, pv, pj, np.empty((npose, 6)), np.empty((npose, 6)), np.zeros(npose, dtype=np.bool_),
             np.zeros(npose), np.zeros(npose), np.zeros(npose, dtype=np.int64), np.zeros(npose))
 
