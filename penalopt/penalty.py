@@ -376,29 +376,32 @@ class PenalisedObjective:
         if ask.any():
             r = rows[ask]
             res = self.assess(np.clip(g + t_in[ask, None] * delta[r], self.lower, self.upper))
-            ok = res.feasible
+            ok = self._move_to_verdict(r, t_in[ask], res, t_lo, t_hi, m_lo, m_hi, probe)
             inner_ok[ask] = ok
             f_lo[r] = np.where(ok, res.value, f_lo[r])
             have_f[r] |= ok
-            t_lo[r] = np.where(ok, t_in[ask], t_lo[r])
-            m_lo[r] = np.where(ok, np.where(res.margin >= 0, res.margin, np.nan), m_lo[r])
-            t_hi[r] = np.where(ok, t_hi[r], t_in[ask])
-            m_hi[r] = np.where(ok, m_hi[r], np.where(res.margin < 0, res.margin, np.nan))
-            probe[r] = np.where(ok, probe[r], res.fail_index)
             steps[r] += 1
         # the outer end, feasibility only, where the inner one held and it is not t_hi already
         ask = inner_ok & (t_out < t_hi[rows])
         if ask.any():
             r = rows[ask]
             res = self.assess(g + t_out[ask, None] * delta[r], need_value=False, probe=i_out[ask])
-            ok = res.feasible
-            t_hi[r] = np.where(ok, t_hi[r], t_out[ask])
-            m_hi[r] = np.where(ok, m_hi[r], np.where(res.margin < 0, res.margin, np.nan))
-            probe[r] = np.where(ok, probe[r], res.fail_index)
-            t_lo[r] = np.where(ok, t_out[ask], t_lo[r])  # feasible after all: its value is not known
-            have_f[r] &= ~ok
-            m_lo[r] = np.where(ok, np.where(res.margin >= 0, res.margin, np.nan), m_lo[r])
+            ok = self._move_to_verdict(r, t_out[ask], res, t_lo, t_hi, m_lo, m_hi, probe)
+            have_f[r] &= ~ok  # feasible after all: the value at the new t_lo is not known
             steps[r] += 1
+
+    @staticmethod
+    def _move_to_verdict(r, t, res, t_lo, t_hi, m_lo, m_hi, probe) -> np.ndarray:
+        """Move the brackets of rows r to the model's verdict at t: a feasible point becomes t_lo,
+        an infeasible one t_hi with the configuration that failed; each end keeps the margin only
+        if its sign agrees. Returns the verdict."""
+        ok = res.feasible
+        t_lo[r] = np.where(ok, t, t_lo[r])
+        m_lo[r] = np.where(ok, np.where(res.margin >= 0, res.margin, np.nan), m_lo[r])
+        t_hi[r] = np.where(ok, t_hi[r], t)
+        m_hi[r] = np.where(ok, m_hi[r], np.where(res.margin < 0, res.margin, np.nan))
+        probe[r] = np.where(ok, probe[r], res.fail_index)
+        return ok
 
     @staticmethod
     def _next_points(t_lo, t_hi, m_lo, m_hi, side, tol_t, slow) -> np.ndarray:

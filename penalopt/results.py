@@ -145,14 +145,21 @@ def claim_run_folder(folder: Path, *, exact: bool, force: bool = False) -> Path:
     raise OutputError(f"output folder {folder}: no free name left")
 
 
+def _fmt_float(f: float) -> str:
+    return "" if f != f else repr(f)  # NaN: an empty cell; ±inf and finite floats by repr
+
+
+_FORMAT = {"float": _fmt_float, "int": str, "bool": lambda b: "true" if b else "false", "str": str}
+
+
 def _fmt(x: Any) -> str:
+    """One cell of a journal file, whatever the type of the value (see _FORMAT)."""
     if isinstance(x, (bool, np.bool_)):
-        return "true" if x else "false"
+        return _FORMAT["bool"](x)
     if isinstance(x, (int, np.integer)):
         return str(int(x))
     if isinstance(x, (float, np.floating)):
-        f = float(x)
-        return repr(f) if math.isfinite(f) else ("" if math.isnan(f) else repr(f))
+        return _fmt_float(float(x))
     return str(x)
 
 
@@ -460,13 +467,6 @@ def reference_columns(names: Iterable[str]) -> list[str]:
 
 def evaluation_columns(names: Iterable[str]) -> list[str]:
     return [c.header for c in evaluation_spec(names)]
-
-
-def _fmt_float(f: float) -> str:
-    return "" if f != f else repr(f)  # NaN: an empty cell; ±inf and finite floats by repr
-
-
-_FORMAT = {"float": _fmt_float, "int": str, "bool": lambda b: "true" if b else "false", "str": str}
 
 
 def batch_rows(batch: EvaluationBatch, spec: list[Column], first: int, batch_no: int, iteration: int,
