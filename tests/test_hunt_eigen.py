@@ -6,7 +6,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from numba import njit
 
+from penalopt.mechanisms import hunt_kernel as hk
 from penalopt.mechanisms.hunt_kernel import (
     _laguerre_extremes,
     _ql_root_free,
@@ -183,3 +185,96 @@ def test_predicted_stop_gives_the_extremes_of_a_run_to_a_negligible_step():
         assert abs(lo - _laguerre_to_a_negligible_step(ds, e2, 0.0)) <= 4 * EPS
         assert abs(hi - _laguerre_to_a_negligible_step(ds, e2, upper)) <= 4 * EPS * hi
     assert checked >= 0.9 * len(mats) - len(fam["near-singular"])
+
+
+# -- 1/κ of several poses at once (hunt_kernel._lane_flush) ----------------------------------------
+
+
+@njit(cache=False)
+def _lanes_against_scalar(S, R, T, lc, counts):
+    """1/κ of each pose's rows (S, R, T) by _inv_kappa alone and by the lanes, flushed after
+    counts[k] poses in turn (a partial flush included); both arrays returned."""
+    n = S.shape[0]
+    alone = np.empty(n)
+    together = np.full(n, -1.0)
+    m = np.empty((6, 6)); b = np.empty((6, 6)); wd = np.empty(6); we = np.empty(6)  # noqa: E702
+    sv = np.empty((6, 3)); rv = np.empty((6, 3)); tr = np.empty(6)  # noqa: E702
+    for p in range(n):
+        sv[:, :] = S[p]
+        rv[:, :] = R[p]
+        tr[:] = T[p]
+        alone[p] = hk._inv_kappa(lc, sv, rv, tr, m, b, wd, we)
+    lanes = hk._lane_arrays()
+    nl = 0
+    k = 0
+    for p in range(n):
+        nl = hk._lane_put(lanes, nl, p, S[p], R[p], T[p])
+        if nl == counts[k % counts.size]:
+            nl = hk._lane_flush(lanes, nl, lc, together, m, b, wd, we)
+            k += 1
+    if nl:
+        hk._lane_flush(lanes, nl, lc, together, m, b, wd, we)
+    return alone, together
+
+
+def test_poses_in_lanes_give_each_pose_its_own_inverse_condition_number_bit_for_bit():
+    """The lanes run _inv_kappa's operations in its order, pose by pose: the same 1/κ to the bit,
+    on rows of every kind, the marked ones (a row the reduction would scale: tiny or huge entries)
+    recomputed alone, and whatever the number of poses in a flush."""
+    rng = np.random.default_rng(7)
+    n = 600
+    S = rng.standard_normal((n, 6, 3)) * 100.0
+    R = rng.standard_normal((n, 6, 3)) * 80.0
+    T = rng.uniform(2e3, 8e3, (n, 6)) * rng.choice([-1.0, 1.0], (n, 6))
+    S[100:150] *= 1e-90  # h below 1e-150: the scaled-row branch
+    S[150:200] *= 1e80  # and above 1e150
+    S[200:210, 2, 1] = np.nan  # not a number: 1/κ = 0
+    T[210:220, 3] = 0.0  # a division by zero: an infinite row
+    S[220:230] = S[220:221]  # equal poses side by side
+    R[230:240] = 0.0  # r = 0: M has rank 3, λ_min = 0
+    counts = np.array([8, 3, 1, 8, 5, 8, 7, 2])
+    alone, together = _lanes_against_scalar(S, R, T, 0.01, counts)
+    assert np.all(together >= 0.0)  # every pose was flushed
+    assert np.array_equal(alone, together)  # bit for bit, NaN-free (0 where not finite)
+    assert np.all(alone[200:220] == 0.0)
+    # rank 3: λ_min is round-off, at most a few ε‖B‖, so 1/κ ≤ ~sqrt(ε) ≈ 1.5e-8
+    assert alone[230:240].max() < 1e-7
+    assert 0.0 < alone[100:200].min()  # the scaled rows still have a condition number
+
+
+def test_platform_poses_in_lanes_match_the_scalar_routine_at_every_pose():
+    """On real designs (G, whose symmetric poses split the tridiagonal, and designs around it) the
+    kernel's per-pose 1/κ equal _inv_kappa's, recomputed here pose by pose from the same closure."""
+    from penalopt.mechanisms.base import AssemblySettings
+    from penalopt.mechanisms.hunt import HuntPlatform
+
+    plat = HuntPlatform("gdi", AssemblySettings(eps={"det": 1e-3}))
+    ws = plat.workspace
+    g = np.array([300.0, 200, 200, 100, 100, 50, 10, 10, 10, 0.01])
+    rng = np.random.default_rng(3)
+    designs = np.vstack([g, g * (1.0 + 0.03 * rng.standard_normal((5, g.size)))])
+    for dz in designs:
+        kappa_lanes, kappa_alone = _per_pose_both_ways(dz, ws.offsets, ws.rotations, ws.order, ws.parent,
+                                                       int(plat.settings.iter_max), float(plat.settings.nr_tol))
+        assert np.array_equal(kappa_lanes, kappa_alone)
+        assert np.count_nonzero(kappa_alone) > 1000  # the designs close at (nearly) every pose
+
+
+@njit(cache=False)
+def _per_pose_both_ways(dz, offsets, rotations, order, parent, iter_max, tol):
+    npose = offsets.shape[0]
+    ax, ux, wx, pv, pj, cphi, sphi, conv, det_norm, inv_kappa, iters, cf_margin = hk._design_arrays(dz, npose)
+    home = order[0]
+    hk._poses(0, npose, order, home, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, cphi, sphi, True, iter_max,
+              tol, 1e-3, True, conv, det_norm, inv_kappa, iters, cf_margin, 0)
+    alone = np.zeros(npose)
+    m = np.empty((6, 6)); b = np.empty((6, 6)); wd = np.empty(6); we = np.empty(6)  # noqa: E702
+    sv = np.empty((6, 3)); rv = np.empty((6, 3)); tr = np.empty(6)  # noqa: E702
+    for oi in range(npose):
+        q = order[oi]
+        ok = hk._pose(q, q == home, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, cphi, sphi, True, iter_max,
+                      tol, conv, det_norm, iters, cf_margin, b, wd, we, sv, rv, tr)
+        if ok:
+            alone[q] = hk._inv_kappa(dz[9], sv, rv, tr, m, b, wd, we)
+    lanes = np.where(conv, inv_kappa, 0.0)
+    return lanes, alone

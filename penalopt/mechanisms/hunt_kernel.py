@@ -17,7 +17,8 @@ iterates, count and verdict are bit for bit those of a leg solved alone).
 κ comes from the extreme eigenvalues of the symmetric 6×6 matrix M Mᵀ: κ = sqrt(λ_max/λ_min)
 (_sym_eig_extremes: Householder tridiagonalisation, then Laguerre's method from both ends of
 the spectrum, the root-free QL iteration where the tridiagonal splits or the extremes are
-clustered). Squaring loses digits only where κ is huge (above ~1e7), where 1/κ contributes
+clustered). The sweep gathers eight solved poses at a time and reduces their matrices side
+by side (_lane_flush), the same operations per pose, so that the CPU overlaps eight chains. Squaring loses digits only where κ is huge (above ~1e7), where 1/κ contributes
 nothing visible to the GDI; tests hold the result to the SVD of the numpy path within 1e-9
 (absolute, in %), and the eigenvalues to LAPACK's within a few ε‖M Mᵀ‖.
 """
@@ -316,8 +317,15 @@ def _sym_eig_extremes(z, d, e):
     the platform's symmetric poses) or Laguerre is slow to converge (eigenvalues in a
     cluster), the root-free QL iteration finds all six instead (_ql_root_free).
     """
-    n = 6
     _tridiagonalise(z, d, e)
+    return _tridiagonal_extremes(d, e)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _tridiagonal_extremes(d, e):
+    """(λ_min, λ_max) of _sym_eig_extremes from the tridiagonal form (diagonal d, sub-diagonal e;
+    both overwritten)."""
+    n = 6
     anorm = 0.0
     upper = -math.inf
     total = 0.0  # not finite where an entry is not (max() would pass over a nan)
@@ -455,9 +463,11 @@ def _close_legs_in_lockstep(leg, count, state, li, ls2, iter_max, tol):
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _pose(q, home, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, cphi, sphi, use_newton, iter_max, tol,
-          need_value, conv, det_norm, inv_kappa, iters, cf_margin, m, b, wd, we, sv, rv, tr):
+          conv, det_norm, iters, cf_margin, b, wd, we, sv, rv, tr):
     """Close the six legs at pose q (NR from the parent's solution, or the closed form at home),
-    then the normalised det J_v and, if asked, 1/κ there. Writes cos/sin φ[q] and the pose arrays.
+    then the normalised det J_v there. Writes cos/sin φ[q] and the pose arrays, and leaves the
+    rows 1/κ is computed from in sv (s_i), rv (r_i) and tr (s_i·(e_i×c_i)); returns whether
+    every leg closed.
 
     Each leg is solved in its crank plane: with d = P − A, (du, dw) its components on û, ŵ,
     ρ = |(du, dw)|, φ = a + x and a = atan2(dw, du), the closure residual of eq. (11) is
@@ -535,27 +545,184 @@ def _pose(q, home, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, cphi, sph
     conv[q] = ok_pose
     det_norm[q] = dprod
     cf_margin[q] = tau_prod if closes_cf else -tau_prod
-    if need_value and ok_pose:
-        # row i of A_inv·diag(1/LC ×3, 1 ×3): [s_i/LC, r_i × s_i] / (s_i·(e_i×c_i))
+    return ok_pose
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _inv_kappa(lc, sv, rv, tr, m, b, wd, we):
+    """1/κ at a solved pose from its rows s_i (sv), r_i (rv) and s_i·(e_i×c_i) (tr), one pose at a
+    time (m, b, wd, we: work arrays); _lane_flush does the same for several poses at once."""
+    # row i of A_inv·diag(1/LC ×3, 1 ×3): [s_i/LC, r_i × s_i] / (s_i·(e_i×c_i))
+    for i in range(6):
+        ti = tr[i]
+        m[i, 0] = sv[i, 0] / (ti * lc)
+        m[i, 1] = sv[i, 1] / (ti * lc)
+        m[i, 2] = sv[i, 2] / (ti * lc)
+        x0, x1, x2 = _cross(rv[i, 0], rv[i, 1], rv[i, 2], sv[i, 0], sv[i, 1], sv[i, 2])
+        m[i, 3] = x0 / ti
+        m[i, 4] = x1 / ti
+        m[i, 5] = x2 / ti
+    for a in range(6):
+        for c in range(a, 6):
+            acc = 0.0
+            for k in range(6):
+                acc += m[a, k] * m[c, k]
+            b[a, c] = acc
+            b[c, a] = acc
+    lo, hi = _sym_eig_extremes(b, wd, we)
+    return _ratio(lo, hi)
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _ratio(lo, hi):
+    """1/κ = sqrt(λ_min/λ_max); 0 where that is not a finite number."""
+    v = math.sqrt(lo / hi) if (hi > 0 and lo > 0 and math.isfinite(hi)) else 0.0
+    return v if math.isfinite(v) else 0.0
+
+# -- 1/κ of several poses at once ----------------------------------------------------------
+# The poses of a design are solved one after another (each from its parent's solution), but
+# 1/κ at a pose depends on that pose alone. So the solved rows of _LANES poses are gathered
+# and M, M Mᵀ and its Householder reduction computed for all of them together, each step a
+# loop over the poses innermost: the same operations in the same order as _inv_kappa for
+# each pose (bit for bit its result), but _LANES independent dependency chains side by side
+# where one pose alone is a chain of square roots, divisions and dot products, each waiting
+# for the last; the CPU overlaps them. (The loops are fully unrolled, not put in SIMD
+# registers: with the lane count read at run time LLVM vectorises them, and it was slower.)
+# Each tridiagonal form is then finished alone (its Laguerre steps vary in number). A pose
+# whose reduction would scale a row against under- or overflow is recomputed by _inv_kappa.
+_LANES = 8
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _lane_arrays():
+    """Buffers of the gathered poses (rows s, r, t and pose indices) and the lanes' work arrays."""
+    n = _LANES
+    return (np.empty((6, 3, n)), np.empty((6, 3, n)), np.empty((6, n)), np.zeros(n, dtype=np.int64),
+            np.empty((6, 6, n)), np.empty((6, 6, n)), np.empty((6, n)), np.empty((6, n)),
+            np.empty((6, 3)), np.empty((6, 3)), np.empty(6))
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _lane_put(lanes, nl, q, sv, rv, tr):
+    """Gather pose q's rows into lane nl; returns the number of lanes filled."""
+    S, R, T, Q = lanes[0], lanes[1], lanes[2], lanes[3]
+    for i in range(6):
+        for k in range(3):
+            S[i, k, nl] = sv[i, k]
+            R[i, k, nl] = rv[i, k]
+        T[i, nl] = tr[i]
+    Q[nl] = q
+    return nl + 1
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _lane_householder_row(z, e, w, i, n):
+    """_householder_row for every lane (w[0]: h, w[1]: 1/h, w[2]: f, w[3]: hh, w[4]: g, w[5]:
+    marks); a lane whose h would be scaled is marked (w[5] = 1), its numbers are not used."""
+    l = i - 1
+    if l > 0:
+        for ln in range(n):
+            w[0, ln] = 0.0
+        for k in range(i):
+            for ln in range(n):
+                w[0, ln] += z[i, k, ln] * z[i, k, ln]
+        for ln in range(n):
+            h = w[0, ln]
+            if not (h > 1e-150 and h < 1e150):
+                w[5, ln] = 1.0
+            f = z[i, l, ln]
+            g = -math.sqrt(h) if f >= 0.0 else math.sqrt(h)
+            e[i, ln] = g
+            h -= f * g
+            z[i, l, ln] = f - g
+            w[1, ln] = 1.0 / h
+            w[2, ln] = 0.0
+        for j in range(i):
+            for ln in range(n):
+                w[4, ln] = 0.0
+            for k in range(j + 1):
+                for ln in range(n):
+                    w[4, ln] += z[j, k, ln] * z[i, k, ln]
+            for k in range(j + 1, i):
+                for ln in range(n):
+                    w[4, ln] += z[k, j, ln] * z[i, k, ln]
+            for ln in range(n):
+                e[j, ln] = w[4, ln] * w[1, ln]
+                w[2, ln] += e[j, ln] * z[i, j, ln]
+        for ln in range(n):
+            w[3, ln] = 0.5 * w[2, ln] * w[1, ln]
+        for j in range(i):
+            for ln in range(n):
+                e[j, ln] = e[j, ln] - w[3, ln] * z[i, j, ln]
+            for k in range(j + 1):
+                for ln in range(n):
+                    z[j, k, ln] -= z[i, j, ln] * e[k, ln] + e[j, ln] * z[i, k, ln]
+    else:
+        for ln in range(n):
+            e[i, ln] = z[i, l, ln]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _lane_flush(lanes, nl, lc, inv_kappa, m, b, wd, we):
+    """1/κ of the nl gathered poses into inv_kappa (see the comment above _LANES); returns 0 (the
+    lanes are free again). w holds _lane_householder_row's work rows, w[5] the marks."""
+    S, R, T, Q, mm, z, e, w, sv, rv, tr = lanes
+    n = _LANES
+    for ln in range(nl, n):  # unused lanes: a copy of lane 0 (their results are dropped)
         for i in range(6):
-            ti = tr[i]
-            m[i, 0] = sv[i, 0] / (ti * lc)
-            m[i, 1] = sv[i, 1] / (ti * lc)
-            m[i, 2] = sv[i, 2] / (ti * lc)
-            x0, x1, x2 = _cross(rv[i, 0], rv[i, 1], rv[i, 2], sv[i, 0], sv[i, 1], sv[i, 2])
-            m[i, 3] = x0 / ti
-            m[i, 4] = x1 / ti
-            m[i, 5] = x2 / ti
-        for a in range(6):
-            for c in range(a, 6):
-                acc = 0.0
-                for k in range(6):
-                    acc += m[a, k] * m[c, k]
-                b[a, c] = acc
-                b[c, a] = acc
-        lo, hi = _sym_eig_extremes(b, wd, we)
-        v = math.sqrt(lo / hi) if (hi > 0 and lo > 0 and math.isfinite(hi)) else 0.0
-        inv_kappa[q] = v if math.isfinite(v) else 0.0
+            for k in range(3):
+                S[i, k, ln] = S[i, k, 0]
+                R[i, k, ln] = R[i, k, 0]
+            T[i, ln] = T[i, 0]
+    # M: rows [s_i/LC, r_i × s_i]/t_i, as in _inv_kappa
+    for i in range(6):
+        for ln in range(n):
+            ti = T[i, ln]
+            s0, s1, s2 = S[i, 0, ln], S[i, 1, ln], S[i, 2, ln]
+            x0, x1, x2 = _cross(R[i, 0, ln], R[i, 1, ln], R[i, 2, ln], s0, s1, s2)
+            mm[i, 0, ln] = s0 / (ti * lc)
+            mm[i, 1, ln] = s1 / (ti * lc)
+            mm[i, 2, ln] = s2 / (ti * lc)
+            mm[i, 3, ln] = x0 / ti
+            mm[i, 4, ln] = x1 / ti
+            mm[i, 5, ln] = x2 / ti
+    # B = M Mᵀ: its lower triangle and diagonal, all the reduction reads (a product's factors
+    # commute exactly, so B[c, a] = Σ M[a, k] M[c, k] is _inv_kappa's b[c, a])
+    for a in range(6):
+        for c in range(a, 6):
+            for ln in range(n):
+                w[0, ln] = 0.0
+            for k in range(6):
+                for ln in range(n):
+                    w[0, ln] += mm[a, k, ln] * mm[c, k, ln]
+            for ln in range(n):
+                z[c, a, ln] = w[0, ln]
+    for ln in range(n):
+        w[5, ln] = 0.0
+    _lane_householder_row(z, e, w, 5, n)
+    _lane_householder_row(z, e, w, 4, n)
+    _lane_householder_row(z, e, w, 3, n)
+    _lane_householder_row(z, e, w, 2, n)
+    _lane_householder_row(z, e, w, 1, n)
+    # the tridiagonal forms, each finished alone (_tridiagonal_extremes: Laguerre's steps differ
+    # in number from pose to pose, and a lane would wait for the slowest)
+    for ln in range(nl):
+        if w[5, ln] == 0.0:
+            for i in range(6):
+                wd[i] = z[i, i, ln]
+            for i in range(1, 6):
+                we[i - 1] = e[i, ln]
+            we[5] = 0.0
+            lo, hi = _tridiagonal_extremes(wd, we)
+            inv_kappa[Q[ln]] = _ratio(lo, hi)
+        else:  # a row was to be scaled: this pose alone, by the scalar routine
+            for i in range(6):
+                for k in range(3):
+                    sv[i, k] = S[i, k, ln]
+                    rv[i, k] = R[i, k, ln]
+                tr[i] = T[i, ln]
+            inv_kappa[Q[ln]] = _inv_kappa(lc, sv, rv, tr, m, b, wd, we)
+    return 0
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -575,13 +742,24 @@ def _poses(lo, hi, order, home, dz, ax, ux, wx, pv, pj, offsets, rotations, pare
     sv = np.empty((6, 3))
     rv = np.empty((6, 3))
     tr = np.empty(6)
+    lanes = _lane_arrays()
+    nl = 0
+    lc = dz[9]
+    stop = hi
     for oi in range(lo, hi):
         q = order[oi]
-        _pose(q, q == home, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, cphi, sphi, use_newton, iter_max, tol,
-              need_value, conv, det_norm, inv_kappa, iters, cf_margin, m, b, wd, we, sv, rv, tr)
+        ok = _pose(q, q == home, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, cphi, sphi, use_newton, iter_max,
+                   tol, conv, det_norm, iters, cf_margin, b, wd, we, sv, rv, tr)
+        if need_value and ok:
+            nl = _lane_put(lanes, nl, q, sv, rv, tr)
+            if nl == _LANES:
+                nl = _lane_flush(lanes, nl, lc, inv_kappa, m, b, wd, we)
         if (stop_early == 1 and not conv[q]) or (stop_early == 2 and not (conv[q] and det_norm[q] >= eps_det)):
-            return oi + 1
-    return hi
+            stop = oi + 1
+            break
+    if nl:
+        _lane_flush(lanes, nl, lc, inv_kappa, m, b, wd, we)
+    return stop
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
