@@ -20,6 +20,7 @@ batch advance in lockstep, one batched mechanism call per halving.
 
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass
 from typing import Literal
 
@@ -317,12 +318,13 @@ class PenalisedObjective:
             steps[moved] += 1
         return t_lo, f_lo, steps, cheap
 
-    def _safe_margin(self, designs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Mechanism.margin for a batch, with NaN (no margin: the model search instead) where it
-        fails or gives nothing usable, as a model fault is contained in ``assess``."""
+    def _safe_margin(self, designs: np.ndarray, at: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Mechanism.margin for a batch (``at``: one configuration per design, where the mechanism
+        offers that), with NaN (no margin: the model search instead) where it fails or gives
+        nothing usable, as a model fault is contained in ``assess``."""
         n = designs.shape[0]
         try:
-            margin, index = self.mechanism.margin(designs)
+            margin, index = self.mechanism.margin(designs) if at is None else self.mechanism.margin(designs, at=at)
             margin = np.asarray(margin, dtype=float).reshape(n)
             index = np.asarray(index, dtype=np.int64).reshape(n)
         except (ArithmeticError, ValueError, np.linalg.LinAlgError):
@@ -362,10 +364,14 @@ class PenalisedObjective:
         rows = rows[usable]
         if rows.size == 0:
             return
-        t_in, t_out, i_out, calls, found = margin_root(
-            lambda t, r: self._safe_margin(g + t[:, None] * delta[rows[r]]),
-            t_lo[rows], t_hi[rows], ma[usable], mb[usable], ib[usable], tol / length[rows],
-            2 * self.settings.max_bisections)
+        if self._margin_takes_a_configuration():
+            t_in, t_out, i_out, calls, found = self._root_on_least_configuration(
+                delta[rows], t_lo[rows], t_hi[rows], ma[usable], mb[usable], ib[usable], tol / length[rows])
+        else:
+            t_in, t_out, i_out, calls, found = margin_root(
+                lambda t, r: self._safe_margin(g + t[:, None] * delta[rows[r]]),
+                t_lo[rows], t_hi[rows], ma[usable], mb[usable], ib[usable], tol / length[rows],
+                2 * self.settings.max_bisections)
         cheap[rows] += calls
         rows, t_in, t_out, i_out = rows[found], t_in[found], t_out[found], i_out[found]
         if rows.size == 0:
@@ -389,6 +395,67 @@ class PenalisedObjective:
             ok = self._move_to_verdict(r, t_out[ask], res, t_lo, t_hi, m_lo, m_hi, probe)
             have_f[r] &= ~ok  # feasible after all: the value at the new t_lo is not known
             steps[r] += 1
+
+    def _margin_takes_a_configuration(self) -> bool:
+        """Whether the mechanism's margin can be asked of one configuration (``margin(x, at=...)``)."""
+        known = getattr(self, "_margin_takes_at", None)
+        if known is None:
+            try:
+                known = "at" in inspect.signature(self.mechanism.margin).parameters
+            except (TypeError, ValueError):
+                known = False
+            self._margin_takes_at = known
+        return known
+
+    def _root_on_least_configuration(self, delta, t_lo, t_hi, m_lo, m_hi, i_hi, tol_t, rounds: int = 8):
+        """``margin_root`` on the rays G + t·delta, each on the margin of one configuration at a time.
+
+        The design's margin is the least over its configurations. Where it is negative at t_hi,
+        the configuration q where it is least is negative there too, and q's own margin is at
+        least the design's, so ≥ 0 at t_lo: q's margin alone has a root in [t_lo, t_hi] and costs a
+        fraction of the design's (one pose of the Hunt platform's 1125). Its bracket [t_in, t_out]
+        holds a root of the design's margin as soon as that is ≥ 0 at t_in (it is < 0 at t_out,
+        as q's is): one pass over all configurations checks it. Where it is not, another
+        configuration is the least at t_in; the bracket becomes [t_lo, t_in] and the search goes
+        on with that one, for at most ``rounds`` configurations. Returns what margin_root returns,
+        for the rows given (a row not found goes to the model search).
+        """
+        g = self.reference
+        k = t_lo.size
+        lo, hi, mh, q = t_lo.copy(), t_hi.copy(), m_hi.copy(), i_hi.copy()
+        t_in, t_out, i_out = lo.copy(), hi.copy(), q.copy()
+        calls = np.zeros(k, dtype=np.int64)
+        found = np.zeros(k, dtype=bool)
+        live = q >= 0  # the least configuration at t_hi must be known
+        for _ in range(rounds):
+            r = np.flatnonzero(live)
+            if r.size == 0:
+                break
+            mq_lo, _ = self._safe_margin(g + lo[r, None] * delta[r], at=q[r])  # ≥ the design's ≥ 0
+            calls[r] += 1
+            ti, to, _io, c, f = margin_root(
+                lambda t, rr: self._safe_margin(g + t[:, None] * delta[r[rr]], at=q[r[rr]]),
+                lo[r], hi[r], mq_lo, mh[r], q[r], tol_t[r], 2 * self.settings.max_bisections)
+            calls[r] += c
+            f &= mq_lo >= 0
+            live[r[~f]] = False
+            r, ti, to = r[f], ti[f], to[f]
+            full = np.zeros(r.size)  # the design's margin at t_in; t_in = t_lo: known to be ≥ 0
+            where = np.full(r.size, -1, dtype=np.int64)
+            ask = ti > lo[r]
+            if ask.any():
+                full[ask], where[ask] = self._safe_margin(g + ti[ask, None] * delta[r[ask]])
+                calls[r[ask]] += 1
+            ok = full >= 0
+            done = r[ok]
+            t_in[done], t_out[done], i_out[done] = ti[ok], to[ok], q[done]
+            found[done] = True
+            live[done] = False
+            again = ~ok & (full < 0) & (where >= 0)  # another configuration is the least at t_in
+            live[r[~ok & ~again]] = False  # no margin there: the model search takes the row
+            ra = r[again]
+            hi[ra], mh[ra], q[ra] = ti[again], full[again], where[again]
+        return t_in, t_out, i_out, calls, found
 
     @staticmethod
     def _move_to_verdict(r, t, res, t_lo, t_hi, m_lo, m_hi, probe) -> np.ndarray:

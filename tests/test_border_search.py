@@ -20,6 +20,22 @@ def hunt(**options) -> HuntPlatform:
     return HuntPlatform("gdi", SETTINGS, {"grid": 3, **options})  # 243 poses: cheap, same kernel
 
 
+class CountingMargin(HuntPlatform):
+    """The same model, counting the rows its margin is asked of: over all poses, or at one."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.full_rows = 0
+        self.pose_rows = 0
+
+    def margin(self, designs, at=None):
+        if at is None:
+            self.full_rows += len(designs)
+        else:
+            self.pose_rows += len(designs)
+        return super().margin(designs, at=at)
+
+
 class WithoutMargin(HuntPlatform):
     """The same model with its margin and probe hidden: the penalty falls back on halving."""
 
@@ -48,13 +64,20 @@ class LyingMargin(HuntPlatform):
         self.shift, self.noise, self.some = shift, noise, some
         self.rng = np.random.default_rng(7)
 
-    def margin(self, designs):
-        m, pose = super().margin(designs)
+    def margin(self, designs, at=None):
+        m, pose = super().margin(designs, at=at)
         lies = designs[:, 0] > 300.0 if self.some else np.ones(len(m), dtype=bool)
         if self.noise:
             m = np.where(lies, self.rng.normal(size=m.shape), m)
             return m, np.where(lies, self.rng.integers(-1, self.workspace.n_poses, m.shape), pose)
         return m + np.where(lies, self.shift, 0.0), pose
+
+
+class LyingMarginAllPoses(LyingMargin):
+    """A lying margin that can only be asked of all poses at once: the root is found on it alone."""
+
+    def margin(self, designs):
+        return super().margin(designs)
 
 
 def objective(mech, tol: float) -> PenalisedObjective:
@@ -100,12 +123,18 @@ def assert_on_border(batch, fine, rays, tol=TOL):
 
 
 def test_border_is_within_tolerance_of_a_fine_bisection(rays, fine):
-    fast = objective(hunt(), TOL)(rays)
+    mech = CountingMargin("gdi", SETTINGS, {"grid": 3})
+    fast = objective(mech, TOL)(rays)
     assert_on_border(fast, fine, rays)
     # the cheap margin's border is the model's here: the call at X, then B' with its value and
     # the point just outside it (these rays are inside the bounds: no box exit)
     np.testing.assert_array_equal(fast.model_calls, 3)
-    assert np.all(fast.margin_calls > 2) and np.all(fast.margin_calls <= 2 + 2 * 21), fast.margin_calls
+    # the root is found on one pose's margin at a time: passes over all poses only for the margin
+    # at G and to check each candidate root (3.4 per ray here), against ~10 with the root found on
+    # the margin over all poses
+    assert mech.full_rows <= 1 + 4 * len(rays), (mech.full_rows, len(rays))  # 122 for 36 rays
+    assert mech.pose_rows >= 5 * len(rays)
+    assert np.all(fast.margin_calls > 2) and np.all(fast.margin_calls <= 8 * (3 + 2 * 21)), fast.margin_calls
     halving = objective(WithoutMargin("gdi", SETTINGS, {"grid": 3}), TOL)(rays)
     assert_on_border(halving, fine, rays)
     assert halving.model_calls.min() >= 20  # log2(|X − G|/1e-6) halvings + X + the value at B'
@@ -123,11 +152,12 @@ def test_regula_falsi_on_the_models_margin_is_within_tolerance(rays, fine):
 
 @pytest.mark.parametrize("lie", [{"shift": 2.0}, {"shift": -0.5}, {"noise": True}],
                          ids=["root-outside", "root-inside", "noise"])
-def test_a_lying_cheap_margin_falls_back_on_the_model(rays, fine, lie):
+@pytest.mark.parametrize("kind", [LyingMargin, LyingMarginAllPoses])
+def test_a_lying_cheap_margin_falls_back_on_the_model(rays, fine, lie, kind):
     # shift > 0 puts the cheap root on the infeasible side (the model refuses the inner point),
     # shift < 0 on the feasible side (the model accepts the outer point), noise anywhere: the
     # bracket keeps only what the model said, and the model search finishes it
-    batch = objective(LyingMargin("gdi", SETTINGS, {"grid": 3}, **lie), TOL)(rays)
+    batch = objective(kind("gdi", SETTINGS, {"grid": 3}, **lie), TOL)(rays)
     assert_on_border(batch, fine, rays)
     assert np.all(batch.model_calls > 3)  # the verification failed and the search went on
     assert np.all(batch.margin_calls > 0)
@@ -200,6 +230,21 @@ def test_cheap_margin_is_the_models_margin():
         alone, _ = margin_designs(x[i:i + 1], ws.offsets[q:q + 1].copy(), ws.rotations[q:q + 1].copy(),
                                   mech.eps["det"])
         assert alone[0] == cheap[i]
+        # and asked at that pose, the margin is the design's too, its pose that pose
+        at_q, where = mech.margin(x[i:i + 1], at=np.array([q]))
+        assert at_q[0] == cheap[i] and where[0] == q
+    # at any other pose the margin is at least the design's (the least over the poses), and equal
+    # to that of a workspace of that one pose
+    rng = np.random.default_rng(8)
+    at = rng.integers(0, ws.n_poses, x.shape[0])
+    at_m, where = mech.margin(x, at=at)
+    np.testing.assert_array_equal(where, at)
+    assert np.all(at_m >= cheap)
+    for i in (3, 11, 40):
+        q = at[i]
+        alone, _ = margin_designs(x[i:i + 1], ws.offsets[q:q + 1].copy(), ws.rotations[q:q + 1].copy(),
+                                  mech.eps["det"])
+        assert alone[0] == at_m[i]
 
 
 @pytest.mark.parametrize("name", ["linear", "curved", "cubic", "step", "kink"])

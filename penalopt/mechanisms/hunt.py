@@ -358,16 +358,20 @@ class HuntPlatform(Mechanism):
             cache[parts] = split_orders(self.workspace.order, self.workspace.parent, parts)
         return cache[parts]
 
-    def margin(self, designs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def margin(self, designs: np.ndarray, at: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The margin ``evaluate`` reports (P/ε² − 1, P the least ∏ cos²γ over the poses) from the
         closed form alone, and the pose where it is least: no Newton–Raphson, a fraction of a sweep.
         At a converged Newton–Raphson root det_norm² = P, so its sign is feasibility wherever the
-        sweep converges (the border search verifies it with ``evaluate``; it is never a verdict)."""
-        from .hunt_kernel import forked, margin_designs, serial
+        sweep converges (the border search verifies it with ``evaluate``; it is never a verdict).
+        ``at``: a pose per design (−1: all), whose margin alone is asked (1/1125 of the work)."""
+        from .hunt_kernel import forked, margin_at_poses, margin_designs, serial
 
-        kernel = serial(margin_designs) if forked() else margin_designs
         ws = self.workspace
         designs = np.ascontiguousarray(np.atleast_2d(np.asarray(designs, dtype=float)))
+        if at is not None:  # serial: no threads to launch, nothing to lock
+            at = np.ascontiguousarray(at, dtype=np.int64).reshape(designs.shape[0])
+            return margin_at_poses(designs, ws.offsets, ws.rotations, float(self.eps["det"]), at)
+        kernel = serial(margin_designs) if forked() else margin_designs
         with _KERNEL_LOCK:
             return kernel(designs, ws.offsets, ws.rotations, float(self.eps["det"]))
 

@@ -773,20 +773,25 @@ def _closed_form_least(dz, ux, wx, pv, pj, offsets, rotations):
     best = math.inf
     where = -1
     for q in range(offsets.shape[0]):
-        rot = rotations[q]
-        prod = 1.0
-        closes = True
-        for i in range(6):
-            _r0, _r1, _r2, _d0, _d1, _d2, _du, _dw, kk, rho = _leg_reach(q, i, zc, li, ls2, rot, pj, pv, ux, wx,
-                                                                         offsets)
-            tau2 = _cos2_transmission(kk, rho, ls2)
-            closes = closes and tau2 >= 0.0
-            prod *= abs(tau2)
-        v = prod if closes else -prod
+        v = _closed_form_pose(q, zc, li, ls2, ux, wx, pv, pj, offsets, rotations)
         if v < best:
             best = v
             where = q
     return best, where
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _closed_form_pose(q, zc, li, ls2, ux, wx, pv, pj, offsets, rotations):
+    """P = ± ∏ cos²γ of the closed form at pose q (negative where a leg cannot close)."""
+    rot = rotations[q]
+    prod = 1.0
+    closes = True
+    for i in range(6):
+        _r0, _r1, _r2, _d0, _d1, _d2, _du, _dw, kk, rho = _leg_reach(q, i, zc, li, ls2, rot, pj, pv, ux, wx, offsets)
+        tau2 = _cos2_transmission(kk, rho, ls2)
+        closes = closes and tau2 >= 0.0
+        prod *= abs(tau2)
+    return prod if closes else -prod
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -814,6 +819,34 @@ def margin_designs(designs, offsets, rotations, eps_det):
             continue
         _ax, ux, wx, pv, pj = _leg_geometry(dz)
         p, q = _closed_form_least(dz, ux, wx, pv, pj, offsets, rotations)
+        margin[d] = _margin_of(p, eps_det)
+        pose[d] = q
+    return margin, pose
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def margin_at_poses(designs, offsets, rotations, eps_det, at):
+    """margin_designs' margin of pose at[d] alone for each design d (its P; the design's margin is
+    the least of them), or of all poses where at[d] is not a pose. One pose is ~1/1000 of a design's
+    work, so this runs in the calling thread: a parallel launch would cost more than the poses."""
+    n = designs.shape[0]
+    npose = offsets.shape[0]
+    margin = np.full(n, np.nan)
+    pose = np.full(n, -1, dtype=np.int64)
+    for d in range(n):
+        dz = designs[d]
+        finite = True
+        for k in range(dz.shape[0]):
+            if not math.isfinite(dz[k]):
+                finite = False
+        if not finite:
+            continue
+        _ax, ux, wx, pv, pj = _leg_geometry(dz)
+        q = at[d]
+        if q >= 0 and q < npose:
+            p = _closed_form_pose(q, dz[0], dz[1], dz[2] * dz[2], ux, wx, pv, pj, offsets, rotations)
+        else:
+            p, q = _closed_form_least(dz, ux, wx, pv, pj, offsets, rotations)
         margin[d] = _margin_of(p, eps_det)
         pose[d] = q
     return margin, pose
