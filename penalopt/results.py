@@ -152,6 +152,19 @@ def _fmt_float(f: float) -> str:
 _FORMAT = {"float": _fmt_float, "int": str, "bool": lambda b: "true" if b else "false", "str": str}
 
 
+def _float_cells(values: list[float]) -> list[str]:
+    """_fmt_float of every value of a column (repr over the list in C; NaN cells emptied after)."""
+    cells = list(map(repr, values))
+    if "nan" in cells:
+        cells = ["" if c == "nan" else c for c in cells]
+    return cells
+
+
+# a column's cells at once, the same strings as _FORMAT of each value
+_CELLS = {"float": _float_cells, "int": lambda v: list(map(str, v)),
+          "bool": lambda v: ["true" if b else "false" for b in v], "str": lambda v: list(map(str, v))}
+
+
 def _fmt(x: Any) -> str:
     """One cell of a journal file, whatever the type of the value (see _FORMAT)."""
     if isinstance(x, (bool, np.bool_)):
@@ -477,18 +490,16 @@ def batch_rows(batch: EvaluationBatch, spec: list[Column], first: int, batch_no:
     values: this runs once per evaluation, and the simplex's batches are of one.)"""
     book = {"evaluation": None, "batch": batch_no, "iteration": iteration, "reference": reference}
     n = len(batch)
-    plain: dict[str, list] = {}
     cols = []
     for c in spec:
         if c.field is None:
-            cols.append([str(first + i) for i in range(n)] if c.header == "evaluation" else [str(book[c.header])] * n)
+            cols.append(list(map(str, range(first, first + n))) if c.header == "evaluation"
+                        else [str(book[c.header])] * n)
             continue
-        if c.field not in plain:
-            data = getattr(batch, c.field)
-            plain[c.field] = list(data) if c.kind == "str" else data.tolist()
-        data = plain[c.field]
-        fmt = _FORMAT[c.kind]
-        cols.append([fmt(row[c.index]) for row in data] if c.index is not None else [fmt(x) for x in data])
+        data = getattr(batch, c.field)
+        if c.index is not None:
+            data = data[:, c.index]
+        cols.append(_CELLS[c.kind](list(data) if c.kind == "str" else data.tolist()))
     return [list(r) for r in zip(*cols)]
 
 
