@@ -432,6 +432,7 @@ def _close_legs_in_lockstep(leg, count, state, li, ls2, iter_max, tol):
     iterates and counts); a finished leg is frozen. leg[i] = (k, ρ, cos a, sin a, cos x, sin x)
     with (cos x, sin x) the start, overwritten by the root; count[i] its updates; state[i] becomes
     _CLOSED (|h| ≤ tol within iter_max updates) or _FAILED."""
+    h_scale = 2.0 * li / ls2
     for _round in range(iter_max + 1):
         busy = False
         for i in range(6):
@@ -439,7 +440,7 @@ def _close_legs_in_lockstep(leg, count, state, li, ls2, iter_max, tol):
                 continue
             kk, rho, cx, sx = leg[i, 0], leg[i, 1], leg[i, 4], leg[i, 5]
             it = count[i]
-            h = 2.0 * li * (kk - rho * cx) / ls2
+            h = h_scale * (kk - rho * cx)
             if not math.isfinite(h):
                 state[i] = _FAILED
                 continue
@@ -493,21 +494,21 @@ def _pose(q, home, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, cphi, sph
         else:
             ca, sa = math.nan, math.nan
             ratio = math.inf
-        # the knee-out closed form: cos x = k/ρ, sin x ≥ 0 (x = acos(k/ρ), clipped to [0, π])
-        cx = min(1.0, max(-1.0, ratio))
-        sx = math.sqrt(1.0 - cx * cx)
         # its squared transmission cos²γ = ρ² sin²x / LS² = (ρ² − k²)/LS²: smooth in the design, and
         # negative by the reach missed where the leg cannot close (a margin that crosses zero there)
         tau2 = _cos2_transmission(kk, rho, ls2)
         closes_cf = closes_cf and tau2 >= 0.0
         tau_prod *= abs(tau2)
+        if use_newton and not home:  # NR from the parent's solution
+            cp, sp = cphi[pq, i], sphi[pq, i]
+            cx = cp * ca + sp * sa
+            sx = sp * ca - cp * sa
+        else:  # the knee-out closed form: cos x = k/ρ, sin x ≥ 0 (x = acos(k/ρ), clipped to [0, π])
+            cx = min(1.0, max(-1.0, ratio))
+            sx = math.sqrt(1.0 - cx * cx)
         if not use_newton:
             state[i] = _CLOSED if abs(ratio) <= 1.0 else _FAILED
         else:
-            if not home:
-                cp, sp = cphi[pq, i], sphi[pq, i]
-                cx = cp * ca + sp * sa
-                sx = sp * ca - cp * sa
             state[i] = _ACTIVE
         count[i] = 0.0
         leg[i, 0], leg[i, 1], leg[i, 2], leg[i, 3], leg[i, 4], leg[i, 5] = kk, rho, ca, sa, cx, sx
