@@ -26,6 +26,7 @@ from typing import Literal
 
 import numpy as np
 
+from .bracket import margin_root
 from .errors import AssemblyError
 from .mechanisms.base import Mechanism, MechanismResult
 from .strategies import conditioning_eps, make_strategy
@@ -488,69 +489,3 @@ class PenalisedObjective:
         guard = np.minimum(0.5 * tol_t, 0.25 * (t_hi - t_lo))
         chord = np.clip(chord, t_lo + guard, t_hi - guard)
         return np.where(usable & np.isfinite(chord), chord, mid)
-
-
-
-def margin_root(margin, t_lo, t_hi, m_lo, m_hi, i_hi, tol_t, max_steps):
-    """Brackets of the root of a margin (≥ 0 on the feasible side), one row per bracket, all at once.
-
-    Chandrupatla's method (Chandrupatla 1997): inverse quadratic interpolation through the last
-    three points where the margin is close enough to quadratic there, bisection where it is not,
-    each trial point at least half a tolerance inside the bracket (so that a point next to the
-    root closes the bracket in one more step). ``margin(t, r)`` gives the margins and
-    least-margin configurations at the points t of rows r. ``m_lo ≥ 0 > m_hi`` at the ends; the
-    search stops where the bracket is shorter than ``tol_t``. A bisection is forced whenever two
-    steps did not halve the bracket, so a row needs at most about twice a bisection's steps (it
-    fires on about 4 % of the Hunt GA's rays); a row still open after ``max_steps`` goes to the
-    model search.
-
-    Returns (t_in, t_out, i_out, steps, found): the ends with margin ≥ 0 and < 0, the
-    configuration reported at t_out, the margin calls per row, and whether the row converged
-    (a NaN margin or ``max_steps`` without convergence: not found).
-    """
-    k = t_lo.size
-    # a: the newest point, b: the other end of the bracket, c: the point a or b replaced
-    a, fa, ia = t_hi.copy(), m_hi.copy(), i_hi.copy()
-    b, fb, ib = t_lo.copy(), m_lo.copy(), np.full(k, -1, dtype=np.int64)
-    c, fc = a.copy(), fa.copy()
-    frac = np.full(k, 0.5)
-    steps = np.zeros(k, dtype=np.int64)
-    found = np.abs(a - b) <= tol_t
-    failed = np.zeros(k, dtype=bool)
-    width0 = np.full(k, np.inf)
-    width1 = np.full(k, np.inf)  # bracket widths one and two steps ago
-    for _ in range(max_steps):
-        r = np.flatnonzero(~found & ~failed)
-        if r.size == 0:
-            break
-        width = np.abs(b[r] - a[r])
-        slow = width > 0.5 * width1[r]  # two steps without halving the bracket: bisect
-        lim = np.minimum(0.5, 0.5 * tol_t[r] / width)
-        f = np.clip(np.where(slow, 0.5, frac[r]), lim, 1.0 - lim)
-        xt = a[r] + f * (b[r] - a[r])
-        ft, it = margin(xt, r)
-        steps[r] += 1
-        bad = ~np.isfinite(ft)
-        failed[r[bad]] = True
-        same = (ft >= 0) == (fa[r] >= 0)
-        c[r] = np.where(same, a[r], b[r])
-        fc[r] = np.where(same, fa[r], fb[r])
-        b[r] = np.where(same, b[r], a[r])
-        fb[r] = np.where(same, fb[r], fa[r])
-        ib[r] = np.where(same, ib[r], ia[r])
-        a[r], fa[r], ia[r] = xt, ft, it
-        width1[r], width0[r] = width0[r], width
-        new_width = np.abs(b[r] - a[r])
-        found[r] = ~bad & (new_width <= tol_t[r])
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            xi = (a[r] - b[r]) / (c[r] - b[r])
-            phi = (fa[r] - fb[r]) / (fc[r] - fb[r])
-            iqi = (phi * phi < xi) & ((1.0 - phi) ** 2 < 1.0 - xi)
-            t_iqi = (fa[r] / (fb[r] - fa[r]) * fc[r] / (fb[r] - fc[r])
-                     + (c[r] - a[r]) / (b[r] - a[r]) * fa[r] / (fc[r] - fa[r]) * fb[r] / (fc[r] - fb[r]))
-        frac[r] = np.where(iqi & np.isfinite(t_iqi), t_iqi, 0.5)
-    inside = fa >= 0
-    t_in = np.where(inside, a, b)
-    t_out = np.where(inside, b, a)
-    i_out = np.where(inside, ib, ia)
-    return t_in, t_out, i_out, steps, found & ~failed
