@@ -12,7 +12,6 @@ the batched objective in each worker (as scipy's ``workers`` takes any map-like)
 from __future__ import annotations
 
 import multiprocessing
-import os
 import signal
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import fields
@@ -30,11 +29,14 @@ def _init_worker(factory: Callable[[], Callable[[np.ndarray], EvaluationBatch]],
     # Ctrl-C reaches the whole process group: the main process stops the run at a safe
     # point (run.StopRequest); a worker dying mid-chunk would only break the pool
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    os.environ.setdefault("NUMBA_NUM_THREADS", str(threads))
+    # only the number of active threads: NUMBA_NUM_THREADS must not be set here, as numba is
+    # imported already (unpickling the factory imports penalopt) and compares its pool size with
+    # the variable at every compilation, which then fails ("Cannot set NUMBA_NUM_THREADS to a
+    # different value once the threads have been launched") wherever a worker compiles a kernel
     try:
         import numba
 
-        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+        numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
     except ImportError:  # pragma: no cover - numba is a dependency
         pass
     _WORKER_OBJECTIVE = factory()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import pandas as pd
@@ -156,3 +157,29 @@ def test_a_child_forked_after_the_threaded_kernels_ran_evaluates_the_same():
     got = queue.get(timeout=5)
     np.testing.assert_array_equal(np.array(got[0]), np.array(expected[0]))
     assert got[1] == expected[1] and got[2] == expected[2]
+
+
+def _compile_in_a_worker() -> str:
+    """A pool worker's life: penalopt (and numba) imported, the worker set up, then a kernel
+    compiled there (a cold cache, or a kernel the parent never ran)."""
+    import numba
+
+    from penalopt.parallel import _init_worker
+
+    _init_worker(dict, 1)
+    return "compiled %d" % numba.njit(lambda x: x + 1)(1)
+
+
+def test_a_worker_can_compile_after_its_threads_are_set():
+    # the worker once set NUMBA_NUM_THREADS after numba had read it: its first compilation then
+    # failed ("Cannot set NUMBA_NUM_THREADS ... once the threads have been launched"), as the
+    # first parallel Hunt run on a cold cache did
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    env = {k: os.environ.pop(k) for k in ["NUMBA_NUM_THREADS"] if k in os.environ}
+    try:
+        with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+            assert pool.submit(_compile_in_a_worker).result(timeout=120) == "compiled 2"
+    finally:
+        os.environ.update(env)
