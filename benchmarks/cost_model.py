@@ -201,10 +201,11 @@ def bench_mainjob(rep, quick: bool) -> None:
 
     import pandas as pd
 
-    from benchmarks.run import CONFIGS, run_child, verdict
+    from benchmarks.run import CONFIGS, run_child, verdict, warm_cache
 
     sec = "10 main job"
     evals = 2000 if quick else 20000
+    warm_cache(CONFIGS / "hunt.yaml", ["optimizer.max_evaluations=300"])
     folder = Path(tempfile.mkdtemp(prefix="penalopt-bench-main-"))
     try:
         out, wall, _rss, _tail = run_child(["study", str(CONFIGS / "hunt.yaml"), str(folder),
