@@ -248,13 +248,13 @@ def ga_border_run(generations: int, cheap: bool) -> dict:
         "optimizer.population=200", f"optimizer.max_generations={generations}", "optimizer.stall_generations=null",
         "optimizer.max_evaluations=null"])
     mech = study.mechanism
-    margin_rows = [0]
+    margin_rows = [0, 0]  # rows asked of all poses, rows asked of one pose
     if cheap:
         inner = mech.margin
 
-        def counted(designs):
-            margin_rows[0] += len(designs)
-            return inner(designs)
+        def counted(designs, at=None):
+            margin_rows[at is not None] += len(designs)
+            return inner(designs, at=at)
 
         mech.margin = counted
     else:
@@ -269,6 +269,7 @@ def ga_border_run(generations: int, cheap: bool) -> dict:
     return {"wall_s": wall, "calls": float(calls.mean()), "p10": float(np.percentile(calls, 10)),
             "p90": float(np.percentile(calls, 90)), "n_bad": len(bad), "n": len(ev),
             "model_calls": int(ev["model_calls"].sum()), "margin_per_bad": margin_rows[0] / max(1, len(bad)),
+            "pose_margin_per_bad": margin_rows[1] / max(1, len(bad)),
             "best": float(result.best_value)}
 
 
@@ -291,7 +292,8 @@ def bench_border(rep, quick: bool) -> None:
         r = runs[label]
         rep.add(sec, f"GA {gens} generations, {label}: model calls per infeasible design",
                 f"{r['calls']:.2f}", note=f"10th–90th percentile {r['p10']:.0f}–{r['p90']:.0f}; {r['n_bad']} of "
-                f"{r['n']} designs infeasible; margin-only calls per infeasible design {r['margin_per_bad']:.1f}")
+                f"{r['n']} designs infeasible; margin passes over all poses per infeasible design {r['margin_per_bad']:.1f} "
+                f"(and {r['pose_margin_per_bad']:.1f} of one pose)")
         rep.add(sec, f"GA {gens} generations, {label}: wall", f"{statistics.median(walls[label]):.1f} s",
                 note=f"median of {repeats} ({', '.join(f'{w:.1f}' for w in walls[label])}); {r['model_calls']} model "
                      f"calls, best GDI {r['best']:.4f} %")
