@@ -189,7 +189,7 @@ _WARM: set[str] = set()
 def warm_cache(config: Path, overrides: list[str]) -> None:
     """Run a short study of ``config`` once in a child, so that numba's on-disk cache holds every
     kernel the timed run will use: after a change to a kernel's source, the first run compiles
-    it (~20 s), and that is the install's cost, not the run's (the README says so)."""
+    it (~30 s), and that is the install's cost, not the run's (the README says so)."""
     if str(config) in _WARM:
         return
     folder = Path(tempfile.mkdtemp(prefix="penalopt-bench-warm-"))
