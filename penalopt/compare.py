@@ -47,7 +47,7 @@ import pandas as pd
 
 from .errors import ConfigError, OutputError
 from .formatting import fmt_number
-from .results import SUMMARY, find_run_folders, jsonable, load_summary, read_summary
+from .results import find_run_folders, jsonable, load_summary
 
 Format = Literal["markdown", "csv", "json"]
 Layout = Literal["auto", "runs-as-columns", "runs-as-rows"]

@@ -27,12 +27,11 @@ from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 import numpy as np
-import pandas as pd
 
 from .compare import PAPER, as_number, fmt_number, parameter_names, run_labels
-from .drawing import DPI, collect_legend, figure, figure_legend
+from .drawing import DPI, figure
 from .errors import ConfigError, OutputError
-from .results import HISTORY_COLUMNS, STUDY_COPY, atomic_write, find_run_folders, load_summary, read_history
+from .results import STUDY_COPY, atomic_write, find_run_folders, load_summary, read_history
 
 KINDS = ("convergence", "design", "slice", "animation", "all")
 X_AXES = {"evaluations": ("evaluations", "evaluations"),

@@ -13,7 +13,7 @@ Designs are given in cm (as in Table I) and computed in SI units.
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numba import njit

@@ -477,7 +477,7 @@ def _pose(q, home, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, cphi, sph
     sin x) so that no angle (atan2, acos) is ever formed. The transmission term follows as
     s·(e×c) = −LI·ρ·sin x, and |cos γ| = ρ|sin x|/|s|.
     """
-    zc, li, ls, lc = dz[0], dz[1], dz[2], dz[9]
+    zc, li, ls = dz[0], dz[1], dz[2]
     ls2 = ls * ls
     rot = rotations[q]
     tau_prod = 1.0  # ∏ cos²γ of the knee-out closed form, negated if a leg cannot close

@@ -59,7 +59,7 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, model_validator
 
-from .base import OptimizerOptions, OptimizerOutcome, PolishOptions, Problem, register
+from .base import OptimizerOutcome, PolishOptions, Problem, register
 from .polish import polish_best
 
 

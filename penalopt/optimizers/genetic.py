@@ -65,7 +65,7 @@ from __future__ import annotations
 import numpy as np
 from pydantic import Field
 
-from .base import OptimizerOptions, OptimizerOutcome, PolishOptions, Problem, register
+from .base import OptimizerOutcome, PolishOptions, Problem, register
 from .polish import polish_best
 
 
