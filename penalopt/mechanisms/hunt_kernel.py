@@ -811,17 +811,7 @@ def margin_designs(designs, offsets, rotations, eps_det):
     margin = np.full(n, np.nan)
     pose = np.full(n, -1, dtype=np.int64)
     for d in prange(n):
-        dz = designs[d]
-        finite = True
-        for k in range(dz.shape[0]):
-            if not math.isfinite(dz[k]):
-                finite = False
-        if not finite:
-            continue
-        _ax, ux, wx, pv, pj = _leg_geometry(dz)
-        p, q = _closed_form_least(dz, ux, wx, pv, pj, offsets, rotations)
-        margin[d] = _margin_of(p, eps_det)
-        pose[d] = q
+        _margin_row(d, designs, offsets, rotations, eps_det, -1, margin, pose)
     return margin, pose
 
 
@@ -831,26 +821,28 @@ def margin_at_poses(designs, offsets, rotations, eps_det, at):
     the least of them), or of all poses where at[d] is not a pose. One pose is ~1/1000 of a design's
     work, so this runs in the calling thread: a parallel launch would cost more than the poses."""
     n = designs.shape[0]
-    npose = offsets.shape[0]
     margin = np.full(n, np.nan)
     pose = np.full(n, -1, dtype=np.int64)
     for d in range(n):
-        dz = designs[d]
-        finite = True
-        for k in range(dz.shape[0]):
-            if not math.isfinite(dz[k]):
-                finite = False
-        if not finite:
-            continue
-        _ax, ux, wx, pv, pj = _leg_geometry(dz)
-        q = at[d]
-        if q >= 0 and q < npose:
-            p = _closed_form_pose(q, dz[0], dz[1], dz[2] * dz[2], ux, wx, pv, pj, offsets, rotations)
-        else:
-            p, q = _closed_form_least(dz, ux, wx, pv, pj, offsets, rotations)
-        margin[d] = _margin_of(p, eps_det)
-        pose[d] = q
+        _margin_row(d, designs, offsets, rotations, eps_det, at[d], margin, pose)
     return margin, pose
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _margin_row(d, designs, offsets, rotations, eps_det, q, margin, pose):
+    """margin[d], pose[d] of design d: of pose q alone, or of all poses where q is not a pose;
+    left NaN and −1 for a design with a non-finite coordinate."""
+    dz = designs[d]
+    for k in range(dz.shape[0]):
+        if not math.isfinite(dz[k]):
+            return
+    _ax, ux, wx, pv, pj = _leg_geometry(dz)
+    if q >= 0 and q < offsets.shape[0]:
+        p = _closed_form_pose(q, dz[0], dz[1], dz[2] * dz[2], ux, wx, pv, pj, offsets, rotations)
+    else:
+        p, q = _closed_form_least(dz, ux, wx, pv, pj, offsets, rotations)
+    margin[d] = _margin_of(p, eps_det)
+    pose[d] = q
 
 
 
