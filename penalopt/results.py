@@ -145,34 +145,28 @@ def claim_run_folder(folder: Path, *, exact: bool, force: bool = False) -> Path:
     raise OutputError(f"output folder {folder}: no free name left")
 
 
-def _fmt_float(f: float) -> str:
-    return "" if f != f else repr(f)  # NaN: an empty cell; ±inf and finite floats by repr
-
-
-_FORMAT = {"float": _fmt_float, "int": str, "bool": lambda b: "true" if b else "false", "str": str}
-
-
 def _float_cells(values: list[float]) -> list[str]:
-    """_fmt_float of every value of a column (repr over the list in C; NaN cells emptied after)."""
+    """Float cells: repr (±inf and finite floats read back as the same float), NaN an empty cell;
+    repr mapped over the list in C, the NaN cells emptied after."""
     cells = list(map(repr, values))
     if "nan" in cells:
         cells = ["" if c == "nan" else c for c in cells]
     return cells
 
 
-# a column's cells at once, the same strings as _FORMAT of each value
+# the cells of a column of each kind, from plain Python values
 _CELLS = {"float": _float_cells, "int": lambda v: list(map(str, v)),
           "bool": lambda v: ["true" if b else "false" for b in v], "str": lambda v: list(map(str, v))}
 
 
 def _fmt(x: Any) -> str:
-    """One cell of a journal file, whatever the type of the value (see _FORMAT)."""
+    """One cell of a journal file, whatever the type of the value (the same string as _CELLS)."""
     if isinstance(x, (bool, np.bool_)):
-        return _FORMAT["bool"](x)
+        return _CELLS["bool"]([bool(x)])[0]
     if isinstance(x, (int, np.integer)):
-        return str(int(x))
+        return _CELLS["int"]([int(x)])[0]
     if isinstance(x, (float, np.floating)):
-        return _fmt_float(float(x))
+        return _CELLS["float"]([float(x)])[0]
     return str(x)
 
 
