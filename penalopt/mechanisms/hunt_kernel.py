@@ -726,6 +726,12 @@ def _lane_flush(lanes, nl, lc, inv_kappa, m, b, wd, we):
     return 0
 
 
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _fails(q, conv, det_norm, eps_det, stop_mode):
+    """Whether pose q stops a sweep in this mode (see _poses; 2: any failing pose)."""
+    return (stop_mode == 1 and not conv[q]) or (stop_mode == 2 and not (conv[q] and det_norm[q] >= eps_det))
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def _poses(lo, hi, order, home, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, cphi, sphi, use_newton, iter_max,
            tol, eps_det, need_value, conv, det_norm, inv_kappa, iters, cf_margin, stop_early):
@@ -755,7 +761,7 @@ def _poses(lo, hi, order, home, dz, ax, ux, wx, pv, pj, offsets, rotations, pare
             nl = _lane_put(lanes, nl, q, sv, rv, tr)
             if nl == _LANES:
                 nl = _lane_flush(lanes, nl, lc, inv_kappa, m, b, wd, we)
-        if (stop_early == 1 and not conv[q]) or (stop_early == 2 and not (conv[q] and det_norm[q] >= eps_det)):
+        if _fails(q, conv, det_norm, eps_det, stop_early):
             stop = oi + 1
             break
     if nl:
@@ -951,7 +957,7 @@ def _probe_first(d, pr, home, dz, ax, ux, wx, pv, pj, offsets, rotations, parent
     path = chain[: depth + 1][::-1].copy()
     done = _poses(0, depth + 1, path, home, dz, ax, ux, wx, pv, pj, offsets, rotations, parent, cphi, sphi,
                   use_newton, iter_max, tol, eps_det, False, conv, det_norm, inv_kappa, iters, cf_margin, 2)
-    if done <= depth or not (conv[pr] and det_norm[pr] >= eps_det):
+    if done <= depth or _fails(pr, conv, det_norm, eps_det, 2):
         q = path[done - 1]
         fail_pose[d] = q
         code[d] = NR_FAIL if not conv[q] else DET_FAIL
@@ -969,7 +975,7 @@ def _stopped(d, done, order, dz, ux, wx, pv, pj, offsets, rotations, conv, det_n
     for oi in range(done):
         q = order[oi]
         total_iter[d] += iters[q]
-        if fail_pose[d] < 0 and not (conv[q] and det_norm[q] >= eps_det):
+        if fail_pose[d] < 0 and _fails(q, conv, det_norm, eps_det, 2):
             fail_pose[d] = q
             code[d] = NR_FAIL if not conv[q] else DET_FAIL
     margin[d] = _margin_of(_closed_form_margin(dz, ux, wx, pv, pj, offsets, rotations), eps_det)
@@ -1101,12 +1107,6 @@ def evaluate_design_split(designs, offsets, rotations, order, parent, split, spl
         _summarise(0, designs, order, conv, det_norm, inv_kappa, iters, eps_det, need_value,
                    feasible, code, fail_pose, total_iter, det_min, assembled, gdi, margin, cf_margin)
     return feasible, code, fail_pose, total_iter, det_min, assembled, gdi, margin
-
-
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _fails(q, conv, det_norm, eps_det, stop_mode):
-    """Whether pose q stops a sweep in this mode (see _poses)."""
-    return (stop_mode == 1 and not conv[q]) or (stop_mode == 2 and not (conv[q] and det_norm[q] >= eps_det))
 
 
 _SERIAL: dict = {}
