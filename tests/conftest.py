@@ -1,4 +1,4 @@
-"""Shared pieces of the test suite: the `slow` marker, paths, and the designs the paper names."""
+"""Shared pieces of the test suite: the markers, the CPU guard's check, paths, and the designs the paper names."""
 
 from __future__ import annotations
 
@@ -30,6 +30,24 @@ def pytest_configure(config: pytest.Config) -> None:
         "markers",
         "slow: takes more than ~20 s; still runs by default (deselect with -m 'not slow')",
     )
+    config.addinivalue_line(
+        "markers",
+        "digests: bit-for-bit journal digests, valid on the machine they were pinned on; not run by default "
+        "(pytest -m digests)",
+    )
+    from machine import check_guard
+
+    problem = check_guard()
+    if problem is not None:  # a guard run that does not restrict the CPU would pass for the wrong reason
+        raise pytest.UsageError(f"CPU guard requested (PENALOPT_CPU_GUARD=1) but not in force: {problem}")
+
+
+def pytest_report_header(config: pytest.Config) -> str:
+    from machine import profile
+
+    p = profile()
+    return (f"penalopt machine profile: numpy {p['numpy']} dispatching {p['numpy_dispatch'] or 'baseline only'}, "
+            f"numba {p['numba']} compiling for {p['numba_cpu']}")
 
 
 @pytest.fixture(scope="session")

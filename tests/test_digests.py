@@ -1,59 +1,57 @@
-"""REGRESSION VALUES: a pinned digest of the journal of a short run of every shipped study and seed.
+"""MACHINE-SPECIFIC REGRESSION MARKER (opt-in: `pytest -m digests`): a pinned digest of the journal of
+a short run of every shipped study and seed.
 
-These digests are not correctness checks: they say that the numbers have not moved. A change
-that is meant to move them (a new operator detail, another float order in a kernel) updates
-them deliberately, and says why in its commit:
+These digests are not correctness checks: they say that the numbers have not moved *on the
+machine they were pinned on*. Floats are written with repr, so the last bit of any value counts,
+and that bit depends on the CPU (numpy's AVX-512 loops for sin/exp/log are not its AVX2 or
+baseline ones; numba compiles for the host) and on the library builds: on another machine a GA
+or CMA-ES trajectory drifts from the first differing bit while every value stays right. So the
+pins record the machine profile (tests/machine.py) they were made on, and on any other profile
+the tests skip and say so. What holds on every machine is in tests/test_cross_machine.py.
 
-    python tests/test_digests.py --update
+Use them as a before/after marker around a refactoring that must not move a number:
+
+    python tests/test_digests.py --update      # pin on this machine (before)
+    pytest -m digests                          # after: unchanged?
 
 The digest covers evaluations.csv whole and history.csv without its wall-time column; the
-budget is cut (max_evaluations below) so that all nine runs take a few seconds. Floats are
-written with repr, so a change in the last bit of any value changes the digest.
+budget is cut (max_evaluations below) so that all runs take seconds.
 """
 
 from __future__ import annotations
 
-import hashlib
 import json
 import sys
 from pathlib import Path
 
 import pytest
 
+from machine import profile
+from shortrun import SHIPPED, short_run
+
+pytestmark = pytest.mark.digests
+
 HERE = Path(__file__).resolve().parent
-CONFIGS = HERE.parent / "configs"
 PINNED = HERE / "digests.json"
-SHIPPED = sorted(p.name for p in CONFIGS.glob("*.yaml"))
-BUDGET = {"ejector": 200, "hunt": 40, "fourbar": 200, "jansen": 100, "strider": 100}  # evaluations per short run
 
 
-def journal_digest(folder: Path) -> str:
-    h = hashlib.sha256()
-    h.update((folder / "evaluations.csv").read_bytes())
-    for line in (folder / "history.csv").read_text().splitlines():
-        h.update((",".join(line.split(",")[:3]) + "\n").encode())
-    return h.hexdigest()
-
-
-def short_run(config: str, folder: Path) -> str:
-    from penalopt.config import load_study
-    from penalopt.study import build_study, run_study
-
-    budget = BUDGET[config.split("-")[0].removesuffix(".yaml")]
-    spec = load_study(CONFIGS / config, [f"optimizer.max_evaluations={budget}"])
-    run_study(build_study(spec, file=config), folder)
-    return journal_digest(folder)
+def pinned() -> dict:
+    data = json.loads(PINNED.read_text())
+    if data.get("machine") != profile():
+        pytest.skip(f"digests pinned on {data.get('machine')}, this machine is {profile()}: "
+                    "pin here first with `python tests/test_digests.py --update`")
+    return data["digests"]
 
 
 def test_every_shipped_config_is_pinned():
-    assert sorted(json.loads(PINNED.read_text())) == SHIPPED
+    assert sorted(pinned()) == SHIPPED
 
 
 @pytest.mark.parametrize("config", SHIPPED)
 def test_short_run_journal_digest_is_unchanged(tmp_path, config):
-    pinned = json.loads(PINNED.read_text())[config]
-    assert short_run(config, tmp_path / "r") == pinned, (
-        f"the journal of a short {config} run changed; if that is meant, run `python tests/test_digests.py --update`")
+    assert short_run(config, tmp_path / "r") == pinned()[config], (
+        f"the journal of a short {config} run changed on this machine; "
+        "if that is meant, run `python tests/test_digests.py --update`")
 
 
 if __name__ == "__main__":  # pragma: no cover - maintenance command
@@ -63,5 +61,5 @@ if __name__ == "__main__":  # pragma: no cover - maintenance command
         raise SystemExit("usage: python tests/test_digests.py --update")
     with tempfile.TemporaryDirectory() as tmp:
         digests = {c: short_run(c, Path(tmp) / c) for c in SHIPPED}
-    PINNED.write_text(json.dumps(digests, indent=2) + "\n")
+    PINNED.write_text(json.dumps({"machine": profile(), "digests": digests}, indent=2) + "\n")
     print(f"wrote {PINNED}")
