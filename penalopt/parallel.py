@@ -6,13 +6,15 @@ Every design's evaluation, bisection included, depends on that design alone, so
 the records are the same for any N: only the wall time changes.
 
 The pool knows nothing of studies: it takes any picklable ``factory`` that builds
-the batched objective in each worker (as scipy's ``workers`` takes any map-like).
+the batched objective in each worker (as scipy's ``workers`` takes any map-like), and
+puts the folders of its ``sys_path`` attribute, if any, on the worker's path first.
 """
 
 from __future__ import annotations
 
 import multiprocessing
 import signal
+import sys
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import fields
 from typing import Callable
@@ -26,6 +28,12 @@ _WORKER_OBJECTIVE = None
 
 def _init_worker(factory: Callable[[], Callable[[np.ndarray], EvaluationBatch]], threads: int) -> None:
     global _WORKER_OBJECTIVE
+    # the folders the parent imported the study's plug-ins from (ObjectiveFactory.sys_path), before
+    # the factory imports them: spawn copies the parent's sys.path as it is when the pool starts,
+    # which may lack a folder put there for a while, or under a name relative to another folder
+    for folder in reversed(getattr(factory, "sys_path", ())):
+        if folder not in sys.path:
+            sys.path.insert(0, folder)
     # Ctrl-C reaches the whole process group: the main process stops the run at a safe
     # point (run.StopRequest); a worker dying mid-chunk would only break the pool
     signal.signal(signal.SIGINT, signal.SIG_IGN)

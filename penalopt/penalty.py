@@ -28,11 +28,20 @@ import numpy as np
 
 from .bracket import margin_root
 from .errors import AssemblyError
-from .mechanisms.base import Mechanism, MechanismResult
+from .mechanisms.base import Mechanism, MechanismResult, PluginFault
 from .strategies import conditioning_eps, make_strategy
 
 
 _BIG = np.finfo(float).max
+# what a mechanism may raise for some designs of a batch without stopping the run: numerical
+# faults of its evaluate, and anything a plug-in's own method raised or returned wrongly
+_CONTAINED = (ArithmeticError, ValueError, np.linalg.LinAlgError, PluginFault)
+
+
+def fault_reason(exc: Exception) -> str:
+    """The reason of a design whose evaluation raised ``exc`` (one of _CONTAINED):
+    model_error@method:fault for a plug-in's method, model_error@ExceptionClass otherwise."""
+    return exc.reason if isinstance(exc, PluginFault) else f"model_error@{type(exc).__name__}"
 
 
 @dataclass(frozen=True)
@@ -123,14 +132,17 @@ class PenalisedObjective:
                 reason[i] = f"{'below_lower' if below[i, j] else 'above_upper'}@{names[j]}"
         return reason
 
-    def assess(self, designs: np.ndarray, need_value: bool = True, probe: np.ndarray | None = None) -> MechanismResult:
+    def assess(self, designs: np.ndarray, need_value: bool = True, probe: np.ndarray | None = None, *,
+               contain_plugin_faults: bool = True) -> MechanismResult:
         """Bounds, then the mechanism, with model faults contained per design.
 
         ``need_value=False`` asks only whether each design is feasible (the
         bisection's question); reasons and values may then be incomplete.
+        ``contain_plugin_faults=False`` lets a plug-in's fault (PluginFault) raise instead:
+        at G it is the user's to fix, not a design to mark infeasible.
         """
         designs = np.atleast_2d(designs)
-        res = self._safe_evaluate(designs, need_value, probe)
+        res = self._safe_evaluate(designs, need_value, probe, contain_plugin_faults)
         breason = self.bounds_reason(designs)
         out_of_bounds = breason != ""
         res.feasible = res.feasible & ~out_of_bounds
@@ -143,19 +155,21 @@ class PenalisedObjective:
         res.value = np.where(res.feasible, res.value, np.nan)
         return res
 
-    def _safe_evaluate(self, designs: np.ndarray, need_value: bool = True,
-                       probe: np.ndarray | None = None) -> MechanismResult:
+    def _safe_evaluate(self, designs: np.ndarray, need_value: bool = True, probe: np.ndarray | None = None,
+                       contain_plugin_faults: bool = True) -> MechanismResult:
         extra = {"probe": probe} if probe is not None and self.mechanism.accepts_probe else {}
         try:
             res = self.mechanism.evaluate(designs, need_value=need_value, **extra)
-        except (ArithmeticError, ValueError, np.linalg.LinAlgError):
+        except _CONTAINED as exc:
+            if isinstance(exc, PluginFault) and not contain_plugin_faults:
+                raise
             # one bad design must not take its batch down: retry one by one
             res = MechanismResult.empty(designs.shape[0])
             for i in range(designs.shape[0]):
                 try:
                     one = self.mechanism.evaluate(designs[i : i + 1], need_value=need_value)
-                except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
-                    res.reason[i] = f"model_error@{type(exc).__name__}"
+                except _CONTAINED as exc:
+                    res.reason[i] = fault_reason(exc)
                     continue
                 for name in ("feasible", "value", "raw_value", "reason", "nr_iterations", "conditioning", "margin",
                              "fail_index"):
@@ -164,9 +178,10 @@ class PenalisedObjective:
         return res
 
     def reference_value(self) -> float:
-        """f(G); raises AssemblyError naming the failed test if G is not feasible."""
+        """f(G); raises AssemblyError naming the failed test if G is not feasible (a PluginFault
+        if a plug-in's method fails there)."""
         if self._reference_value is None:
-            res = self.assess(self.reference[None, :])
+            res = self.assess(self.reference[None, :], contain_plugin_faults=False)
             if not res.feasible[0]:
                 raise AssemblyError(f"the reference point G is not feasible: {self.mechanism.describe_reason(res.reason[0])}")
             self._reference_value = float(res.value[0])
@@ -324,13 +339,16 @@ class PenalisedObjective:
         offers that), with NaN (no margin: the model search instead) where it fails or gives
         nothing usable, as a model fault is contained in ``assess``."""
         n = designs.shape[0]
+        none = np.full(n, np.nan), np.full(n, -1, dtype=np.int64)
         try:
-            margin, index = self.mechanism.margin(designs) if at is None else self.mechanism.margin(designs, at=at)
-            margin = np.asarray(margin, dtype=float).reshape(n)
-            index = np.asarray(index, dtype=np.int64).reshape(n)
-        except (ArithmeticError, ValueError, np.linalg.LinAlgError):
-            return np.full(n, np.nan), np.full(n, -1, dtype=np.int64)
-        return margin, index
+            out = self.mechanism.call("margin", designs, **({} if at is None else {"at": at}))
+        except _CONTAINED:
+            return none
+        try:
+            margin, index = out
+            return np.asarray(margin, dtype=float).reshape(n), np.asarray(index, dtype=np.int64).reshape(n)
+        except (TypeError, ValueError):  # not a pair of n numbers each
+            return none
 
     def _cheap_border(self, delta, length, t_lo, t_hi, f_lo, have_f, m_lo, m_hi, probe, steps, cheap) -> None:
         """Shrink the brackets with the mechanism's cheap margin, then verify with the model.

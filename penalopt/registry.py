@@ -164,6 +164,26 @@ def _attribute(module, attr: str, where: str) -> object:
     return obj
 
 
+def import_roots(cls: type) -> tuple[str, ...]:
+    """The sys.path folders another process needs to import ``cls``'s module as this one did.
+
+    The folder holding the top-level package (or module) the class comes from, found from
+    its spec: nothing for penalopt's own classes, built-in modules, or a plug-in file (loaded
+    by its path, not through sys.path).
+    """
+    top = cls.__module__.partition(".")[0]
+    spec = getattr(sys.modules.get(top), "__spec__", None)
+    if top == "penalopt" or top.startswith("penalopt_plugin_") or spec is None:
+        return ()
+    if spec.submodule_search_locations:  # a package (a namespace package may span folders)
+        folders = [Path(location).parent for location in spec.submodule_search_locations]
+    elif spec.has_location and spec.origin:
+        folders = [Path(spec.origin).parent]
+    else:
+        return ()
+    return tuple(dict.fromkeys(str(folder.absolute()) for folder in folders))
+
+
 def plugin_path(file: str | Path, base_dir: str | Path | None) -> Path:
     """A plug-in file's path: as given if absolute, else relative to the study file's folder."""
     path = Path(file)

@@ -7,7 +7,6 @@ can be run any number of times); ``run_study`` runs it, writing the run folder;
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -18,12 +17,12 @@ import yaml
 
 from .config import StudySpec, resolve_mechanism, resolve_optimizer, split_optimizer
 from .errors import AssemblyError, ConfigError, OutputError
-from .mechanisms import AssemblySettings, Mechanism, MechanismContractError
+from .mechanisms import AssemblySettings, Mechanism, MechanismContractError, PluginFault
 from .mechanisms.base import MechanismOptionError
 from .optimizers import Termination
 from .optimizers.base import OptimizerOptions
 from .penalty import PenalisedObjective, PenaltySettings
-from .registry import plugin_path
+from .registry import import_roots, plugin_path
 from .results import SUMMARY, STUDY_COPY, Journal, atomic_write_json, atomic_write_text, claim_run_folder, jsonable, run_status
 from .run import ProgressFn, build_summary, execute
 
@@ -51,9 +50,10 @@ class Study:
     def default_run_folder(self) -> Path:
         return Path(self.spec.output) / self.spec.name / f"{_slug(self.spec.optimizer['name'])}-seed{self.spec.seed}"
 
-    def objective_factory(self):
+    def objective_factory(self) -> "ObjectiveFactory":
         """A picklable callable that builds this study's penalised objective (for worker processes)."""
-        return functools.partial(objective_from_spec, self.spec.model_dump(), self.file)
+        roots = import_roots(type(self.mechanism)) + import_roots(self.optimizer_class)
+        return ObjectiveFactory(self.spec.model_dump(), self.file, tuple(dict.fromkeys(roots)))
 
 
 def _slug(name: str) -> str:
@@ -61,8 +61,22 @@ def _slug(name: str) -> str:
     return name.rsplit(":", 1)[-1].rsplit(".", 1)[-1]
 
 
-def objective_from_spec(spec_data: dict[str, Any], file: str) -> PenalisedObjective:
-    return build_study(StudySpec.model_validate(spec_data), file=file).objective
+@dataclass(frozen=True)
+class ObjectiveFactory:
+    """Builds a study's penalised objective again, in a worker process, from plain data.
+
+    ``sys_path``: the folders the study's plug-in modules were imported from in this process
+    (registry.import_roots). A spawned worker puts those it lacks on its own sys.path before it
+    calls the factory (parallel._init_worker): a module importable here only because a folder was
+    put on sys.path, for a while or under a relative name, is then importable there too.
+    """
+
+    spec: dict[str, Any]
+    file: str
+    sys_path: tuple[str, ...] = ()
+
+    def __call__(self) -> PenalisedObjective:
+        return build_study(StudySpec.model_validate(self.spec), file=self.file).objective
 
 
 @dataclass
@@ -155,12 +169,13 @@ def check_reference(study: Study) -> float:
     try:
         f_g = study.objective.reference_value()
         # a batch of two as well: a plug-in right for one design may still ignore the batch axis
-        study.objective.assess(np.repeat(study.objective.reference[None, :], 2, axis=0))
+        study.objective.assess(np.repeat(study.objective.reference[None, :], 2, axis=0), contain_plugin_faults=False)
         return f_g
     except AssemblyError as exc:
         raise ConfigError(f"{exc}; G must be a design that assembles", file=study.file, field="penalty.G") from None
-    except MechanismContractError as exc:  # a plug-in's arrays have the wrong shape: found at its first call
-        raise ConfigError(str(exc), file=study.file, field="mechanism.name") from None
+    except MechanismContractError as exc:  # a plug-in's method fails (raises, wrong shape) at its first call
+        at_g = f" at the reference point G ({exc.reason})" if isinstance(exc, PluginFault) else ""
+        raise ConfigError(f"{exc}{at_g}", file=study.file, field="mechanism.name") from None
 
 
 def evaluate_design(study: Study, design: dict[str, float]) -> dict[str, Any]:

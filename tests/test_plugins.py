@@ -277,7 +277,7 @@ def test_a_plugin_that_raises_or_gives_nan_for_some_designs_is_contained(tmp_pat
     nan_h = inside & ~raised & (ev.l > 150)
     nan_f = inside & ~raised & ~nan_h & (ev.l > 125)
     assert raised.sum() and nan_h.sum() and nan_f.sum(), "the run did not try the designs this test is about"
-    assert (ev.reason[raised] == "model_error@ValueError").all()
+    assert (ev.reason[raised] == "model_error@residual:ValueError").all()
     assert ev.reason[nan_h].str.startswith("nr_not_converged@s=100mm").all()
     # NaN torque where the loop closes well: non_finite_value; where it does not close, that reason first
     closes = np.isfinite(press_torque(ev.r[nan_f].to_numpy(), ev.l[nan_f].to_numpy())[0])

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 from ..registry import Registry
-from .base import (AssemblySettings, Mechanism, MechanismOptions, MechanismResult, Objective, Parameter, Threshold,
-                   describe_reason, reason_code)
-from .loop import Closure, LoopMechanism, MechanismContractError
+from .base import (AssemblySettings, Mechanism, MechanismContractError, MechanismOptions, MechanismResult, Objective,
+                   Parameter, PluginFault, Threshold, describe_reason, reason_code)
+from .loop import Closure, LoopMechanism
 
 
 def check_mechanism(cls: type) -> list[str]:
@@ -98,6 +98,7 @@ __all__ = [
     "Parameter",
     "PlanarEjector",
     "PlanarLinkage",
+    "PluginFault",
     "HuntPlatform",
     "Threshold",
     "check_mechanism",

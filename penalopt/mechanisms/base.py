@@ -20,8 +20,38 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, ValidationError, create_model
 
+from ..errors import PenaloptError
+
 Sense = Literal["min", "max"]
 Conditioning = Literal["partitioned", "scaled", "global"]
+
+
+class MechanismContractError(PenaloptError):
+    """A mechanism returned something its protocol does not allow (wrong shape or type)."""
+
+
+class PluginFault(MechanismContractError):
+    """A plug-in's own method raised, or returned what the protocol does not allow, for a batch.
+
+    ``fault`` is ``shape`` (wrong shape), ``dtype`` (not real numbers: None, text, objects,
+    complex) or the class of the exception raised. The penalty evaluates the batch again design
+    by design and marks the designs that cause it infeasible with ``reason``.
+    """
+
+    def __init__(self, message: str, method: str, fault: str):
+        super().__init__(message)
+        self.method = method
+        self.fault = fault
+
+    @property
+    def reason(self) -> str:
+        return f"model_error@{self.method}:{self.fault}"
+
+
+def _is_plugin_code(fn) -> bool:
+    """Whether a callable (a bound method, say) was defined outside penalopt."""
+    module = getattr(fn, "__module__", None) or ""
+    return module != "penalopt" and not module.startswith("penalopt.")
 
 
 @dataclass(frozen=True)
@@ -133,7 +163,9 @@ COMMON_REASONS = {
     "non_finite_value": "the model returned a non-finite objective",
     "invalid_design": "the design is not physical ({where})",
     "non_finite_design": "the design has a non-finite coordinate ({where})",
-    "model_error": "the model raised {where}",
+    # {where}: method:fault (a plug-in's method failed: shape, dtype or the exception raised), or
+    # the class of what the mechanism's evaluate raised
+    "model_error": "the model failed: {where}",
 }
 
 
@@ -196,6 +228,43 @@ class Mechanism:
         parameters are named in its options (a linkage description) derives them here.
         """
         return tuple(cls.parameters)
+
+    # -- calls into a subclass's methods: a plug-in's faults are named, penalopt's own are bugs ----
+    def call(self, method: str, *args, **kwargs):
+        """``self.<method>(…)``; where a plug-in defines that method, what it raises becomes a
+        PluginFault naming the method (penalopt's own methods raise as they are: bugs surface)."""
+        fn = getattr(self, method)
+        if not _is_plugin_code(fn):
+            return fn(*args, **kwargs)
+        try:
+            return fn(*args, **kwargs)
+        except Exception as exc:
+            raise PluginFault(f"{type(self).__name__}.{method} raised {type(exc).__name__}: {exc}", method,
+                              type(exc).__name__) from exc
+
+    def checked(self, method: str, out, *shapes: tuple[int, ...], dtype=float) -> np.ndarray:
+        """What ``method`` returned, as an array of ``dtype``, if it holds real numbers (bool, int or
+        float) in one of ``shapes`` (the first one is the one named); else a PluginFault (a plug-in's
+        method) or a MechanismContractError (penalopt's own). One test per call, whatever the size."""
+        try:
+            arr = out if isinstance(out, np.ndarray) else np.asarray(out)
+        except (TypeError, ValueError):  # a ragged nest of lists
+            arr = None
+        if arr is None or arr.dtype.kind not in "biuf":
+            got = ("a ragged sequence" if arr is None else "None" if out is None
+                   else f"{type(out).__name__} of dtype {arr.dtype}")
+            raise self._contract_fault(method, "dtype", f"returned {got}; expected real numbers of shape {shapes[0]}")
+        if arr.shape not in shapes:
+            rows = f" for {shapes[0][0]} design(s)" if shapes[0] else ""
+            raise self._contract_fault(method, "shape", f"returned shape {arr.shape}{rows}; "
+                                                        f"expected {' or '.join(map(str, shapes))}")
+        return arr if arr.dtype == dtype else arr.astype(dtype)
+
+    def _contract_fault(self, method: str, fault: str, text: str) -> MechanismContractError:
+        message = f"{type(self).__name__}.{method} {text}"
+        if _is_plugin_code(getattr(self, method)):
+            return PluginFault(message, method, fault)
+        return MechanismContractError(message)
 
     @property
     def parameter_names(self) -> list[str]:

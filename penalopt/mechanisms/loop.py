@@ -50,12 +50,7 @@ from typing import Callable, ClassVar
 import numpy as np
 
 from ..assembly import newton_raphson
-from ..errors import PenaloptError
-from .base import AssemblySettings, Mechanism, MechanismResult, Threshold, first_failure
-
-
-class MechanismContractError(PenaloptError):
-    """A mechanism returned something its protocol does not allow (wrong shape or type)."""
+from .base import AssemblySettings, Mechanism, MechanismContractError, MechanismResult, Threshold, first_failure
 
 
 @dataclass
@@ -156,29 +151,32 @@ class LoopMechanism(Mechanism):
         u = np.asarray(self.inputs(), dtype=float)
         return u[:, None] if u.ndim == 1 else u
 
-    # -- checked calls into the subclass ----------------------------------------------------
-    def _checked(self, what: str, out, shape: tuple[int, ...]) -> np.ndarray:
-        arr = np.asarray(out, dtype=float) if not isinstance(out, np.ndarray) or out.dtype != float else out
-        if arr.shape != shape:
-            raise MechanismContractError(f"{type(self).__name__}.{what} returned shape {arr.shape} for "
-                                         f"{shape[0]} design(s); expected {shape}")
-        return arr
-
+    # -- checked calls into the subclass (Mechanism.call, Mechanism.checked): once per batched
+    # call, so that a plug-in's fault for some designs is contained by the penalty per design --
     def _h(self, p, u, v):
-        return self._checked("residual", self.residual(p, u, v), v.shape)
+        return self.checked("residual", self.call("residual", p, u, v), v.shape)
 
     def _jv(self, p, u, v, h=None):
         n, m = v.shape
         if type(self).jacobian_v is not None:
-            return self._checked("jacobian_v", self.jacobian_v(p, u, v), (n, m, m))
-        return self._numerical(lambda vv, pp, uu: self.residual(pp, uu, vv), v, p, u, m)
+            return self.checked("jacobian_v", self.call("jacobian_v", p, u, v), (n, m, m))
+        return self._numerical(lambda vv, pp, uu: self.call("residual", pp, uu, vv), v, p, u, m)
 
     def _ju(self, p, u, v):
         n, m = v.shape
         k = u.shape[1]
         if type(self).jacobian_u is not None:
-            return self._checked("jacobian_u", self.jacobian_u(p, u, v), (n, m, k))
-        return self._numerical(lambda uu, pp, vv: self.residual(pp, uu, vv), u, p, v, m)
+            return self.checked("jacobian_u", self.call("jacobian_u", p, u, v), (n, m, k))
+        return self._numerical(lambda uu, pp, vv: self.call("residual", pp, uu, vv), u, p, v, m)
+
+    def _checks(self, p, closure: Closure) -> list[tuple[str, np.ndarray]]:
+        """The subclass's checks, each an (n, K) bool array."""
+        out = self.call("checks", p, closure)
+        try:
+            tests = [(str(code), ok) for code, ok in out]
+        except (TypeError, ValueError):
+            raise self._contract_fault("checks", "shape", "must give a list of (code, (n, K) bool array) pairs") from None
+        return [(code, self.checked("checks", ok, closure.converged.shape, dtype=bool)) for code, ok in tests]
 
     def _numerical(self, fn, x: np.ndarray, p: np.ndarray, other: np.ndarray, m: int) -> np.ndarray:
         """Central differences of fn(x, p, other) -> (n, m) in x (n, q), all 2q shifts in one call: (n, m, q)."""
@@ -187,7 +185,7 @@ class LoopMechanism(Mechanism):
         shift = np.eye(q)[:, None, :] * step[None, :, :]  # (q, n, q)
         xs = np.concatenate([x[None] + shift, x[None] - shift]).reshape(2 * q * n, q)
         rep = lambda a: np.broadcast_to(a, (2 * q,) + a.shape).reshape((2 * q * n,) + a.shape[1:])  # noqa: E731
-        h = self._checked("residual", fn(xs, rep(p), rep(other)), (2 * q * n, m)).reshape(2, q, n, m)
+        h = self.checked("residual", fn(xs, rep(p), rep(other)), (2 * q * n, m)).reshape(2, q, n, m)
         return np.moveaxis((h[0] - h[1]) / (2 * step.T[:, :, None]), 0, -1)  # (n, m, q)
 
     # -- what penalopt does -----------------------------------------------------------------
@@ -201,8 +199,8 @@ class LoopMechanism(Mechanism):
         ju = np.full((n, kk, m, k), np.nan)
         converged = np.zeros((n, kk), dtype=bool)
         iterations = np.zeros((n, kk), dtype=np.int64)
-        guess = self._checked("initial_guess", self.initial_guess(p), (n, m)).copy()
-        scale = np.asarray(self.residual_scale(p), dtype=float)
+        guess = self.checked("initial_guess", self.call("initial_guess", p), (n, m)).copy()
+        scale = self.checked("residual_scale", self.call("residual_scale", p), (n, m), (n,), ())
         scale = np.broadcast_to(scale[:, None] if scale.ndim == 1 else scale, (n, m))
         alive = np.all(np.isfinite(guess), axis=1)
         for i in range(kk):
@@ -240,7 +238,8 @@ class LoopMechanism(Mechanism):
         with np.errstate(all="ignore"):
             if mode == "partitioned":
                 return "det_jv_below_eps", _one_branch(_det(closure.jv))
-            d = np.broadcast_to(np.asarray(self.coordinate_scales(), dtype=float), (closure.u.shape[1] + closure.v.shape[2],))
+            km = closure.u.shape[1] + closure.v.shape[2]
+            d = np.broadcast_to(self.checked("coordinate_scales", self.call("coordinate_scales"), (km,), (1,), ()), (km,))
             full = np.concatenate([closure.ju, closure.jv], axis=-1) * d  # (n, K, m, k+m)
             rows = np.linalg.norm(full, axis=-1)  # (n, K, m)
             if mode == "scaled":
@@ -263,7 +262,7 @@ class LoopMechanism(Mechanism):
         out.reason[~todo] = "non_finite_design"
         if type(self).constraints is not None and todo.any():
             rows = np.flatnonzero(todo)
-            g = self._checked("constraints", self.constraints(p[rows]), (rows.size, len(self.constraint_names)))
+            g = self.checked("constraints", self.call("constraints", p[rows]), (rows.size, len(self.constraint_names)))
             violated = ~(g <= 0.0)  # NaN counts as violated
             hit = violated.any(axis=1)
             names = np.asarray(self.constraint_names, dtype=object)
@@ -277,19 +276,15 @@ class LoopMechanism(Mechanism):
             closure = self.solve(pr)
             code, measure = self.conditioning_measure(closure)
             tests = [("nr_not_converged", closure.converged), (code, closure.converged & (measure >= self.eps_in_force()))]
-            tests += list(self.checks(pr, closure))
-        for c, ok in tests[2:]:
-            if np.shape(ok) != closure.converged.shape:
-                raise MechanismContractError(f"{type(self).__name__}.checks() test {c!r} has shape {np.shape(ok)}; "
-                                             f"expected {closure.converged.shape}")
+            tests += self._checks(pr, closure)
         feasible, reason = first_failure(tests, self.labels)
         assembled = closure.assembled
         raw = np.full(rows.size, np.nan)
         if need_value and assembled.any():
             a = np.flatnonzero(assembled)
             with np.errstate(all="ignore"):
-                raw[a] = self._checked("objective_value", self.objective_value(self.objective.name, pr[a], closure.take(a)),
-                                       (a.size,))
+                raw[a] = self.checked("objective_value",
+                                      self.call("objective_value", self.objective.name, pr[a], closure.take(a)), (a.size,))
         out.feasible[rows] = feasible
         out.raw_value[rows] = np.where(np.isfinite(raw), raw, np.nan)
         out.value[rows] = np.where(feasible, raw, np.nan)
