@@ -43,6 +43,9 @@ class PluginFault(MechanismContractError):
         self.method = method
         self.fault = fault
 
+    def __reduce__(self):  # raised in a pool's worker, it reaches the parent whole
+        return type(self), (str(self), self.method, self.fault)
+
     @property
     def reason(self) -> str:
         return f"model_error@{self.method}:{self.fault}"

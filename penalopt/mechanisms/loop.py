@@ -239,7 +239,7 @@ class LoopMechanism(Mechanism):
             if mode == "partitioned":
                 return "det_jv_below_eps", _one_branch(_det(closure.jv))
             km = closure.u.shape[1] + closure.v.shape[2]
-            d = np.broadcast_to(self.checked("coordinate_scales", self.call("coordinate_scales"), (km,), (1,), ()), (km,))
+            d = np.broadcast_to(self.checked("coordinate_scales", self.call("coordinate_scales"), (km,), ()), (km,))
             full = np.concatenate([closure.ju, closure.jv], axis=-1) * d  # (n, K, m, k+m)
             rows = np.linalg.norm(full, axis=-1)  # (n, K, m)
             if mode == "scaled":
