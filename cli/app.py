@@ -110,6 +110,14 @@ def _print_result(study, result) -> None:
                f"(best at {summary.get('evaluations_to_best')}), {result.wall_time_s:.1f} s, stop: {result.stop_reason}")
     for name, value in result.best_design.items():
         typer.echo(f"  {name:>8} = {value:.6g} {units[name]}")
+    if not result.best_feasible:  # the best lies past the border: name the best design that is built
+        if result.best_feasible_evaluation is None:
+            typer.echo("best feasible: none (no feasible design was evaluated)")
+        else:
+            typer.echo(f"best feasible: {obj.name} = {result.best_feasible_value:.6g} {obj.unit} "
+                       f"(evaluation {result.best_feasible_evaluation})")
+            for name, value in result.best_feasible_design.items():
+                typer.echo(f"  {name:>8} = {value:.6g} {units[name]}")
     typer.echo(f"results: {result.folder}")
 
 

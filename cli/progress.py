@@ -1,7 +1,8 @@
 """Progress of a run or a sweep on stderr.
 
 On a terminal: one line redrawn in place (rich) with the evaluations done out of
-the budget, the best value and its feasibility, evaluations per second, elapsed
+the budget, the best value and its feasibility (and, when the best lies past the
+border, the best feasible value), evaluations per second, elapsed
 time and the time left. Elsewhere (a pipe, a file, CI): the same facts as plain
 lines at a steady rate. The numbers (rate, estimate of the time left) are worked
 out here from what the library reports; the library itself prints nothing.
@@ -141,6 +142,7 @@ class RunMeter:
             "evaluations": evals,
             "best": f"{fmt_value(p.best_value)} {unit}".strip(),
             "feasible": "feasible" if p.best_feasible else "INFEASIBLE",
+            "best_feasible": _best_feasible_text(p, unit),
             "rate": f"{rate:.0f}/s" if rate is not None else "?/s",
             "elapsed": fmt_duration(p.wall_s),
             "left": ("≤ " if b.may_stop_early else "") + fmt_duration(left) if left is not None else "",
@@ -149,12 +151,22 @@ class RunMeter:
         }
 
 
+def _best_feasible_text(p, unit: str) -> str:
+    """Nothing when the best is feasible; else the best feasible value so far, or that there is none."""
+    if p.best_feasible:
+        return ""
+    if math.isnan(p.best_feasible_value):
+        return "no feasible design"
+    return f"best feasible {fmt_value(p.best_feasible_value)} {unit}".strip()
+
+
 def plain_line(f: dict[str, str]) -> str:
     head = f"[{f['percent']}] " if f["percent"] else ""
     tail = f"  left {f['left']}" if f["left"] else ""
     note = f"  ({f['replaying']})" if f["replaying"] else ""
     note += f"  {f['done']}" if f["done"] else ""
-    return (f"  {head}evals {f['evaluations']}  iter {f['iteration']}  best {f['best']} ({f['feasible']})"
+    feasible = f"{f['feasible']}; {f['best_feasible']}" if f["best_feasible"] else f["feasible"]
+    return (f"  {head}evals {f['evaluations']}  iter {f['iteration']}  best {f['best']} ({feasible})"
             f"  {f['rate']}  elapsed {f['elapsed']}{tail}{note}")
 
 
@@ -212,6 +224,8 @@ class RunDisplay:
         bar = ProgressBar(total=1.0, completed=frac or 0.0, width=24, pulse=frac is None,
                           animation_time=time.monotonic())
         feas = f"[green]{f['feasible']}[/]" if f["feasible"] == "feasible" else f"[bold red]{f['feasible']}[/]"
+        if f["best_feasible"]:
+            feas += f"; {f['best_feasible']}"
         text = (f"{f['percent']} evals {f['evaluations']} · best [bold]{f['best']}[/] ({feas}) · {f['rate']}"
                 f" · {f['elapsed']}" + (f" · left {f['left']}" if f["left"] else "")
                 + (f" · {f['replaying']}" if f["replaying"] else "") + (f" · {f['done']}" if f["done"] else ""))

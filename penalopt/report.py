@@ -56,10 +56,13 @@ def reason_meaning(code: str, mechanism: str = "") -> str:
 
 
 def run_tables(summary: dict[str, Any], label: str = "") -> list[Table]:
-    """The run, its best design beside G, and its outcomes by reason."""
+    """The run, its best design (and its best feasible one) beside G, and its outcomes by reason."""
     obj = summary["objective"]
     unit = obj.get("unit", "")
     best = summary.get("best") or {}
+    # summaries written before best_feasible was recorded lack the key: no row, no column
+    has_feasible = "best_feasible" in summary
+    feasible = summary.get("best_feasible") or {}
     ref = summary.get("reference") or {}
     units = summary.get("units") or {}
     sense = "maximised" if obj.get("sense") == "max" else "minimised"
@@ -75,6 +78,7 @@ def run_tables(summary: dict[str, Any], label: str = "") -> list[Table]:
         ["status", status],
         ["stop reason", str(summary.get("stop_reason"))],
         ["best value", f"{_num(best.get('value'))} {unit} ({'feasible' if best.get('feasible') else 'INFEASIBLE'})"],
+        *([["best feasible", _best_feasible_text(summary.get("best_feasible"), unit)]] if has_feasible else []),
         ["f(G)", f"{_num(ref.get('value'))} {unit}"],
         ["evaluations to best", f"{_int(to_best)} of {_int(n)}" + (f" ({100 * to_best / n:.0f} %)" if n > 0 and math.isfinite(to_best) else "")],
         ["iterations", _int(summary.get("n_iterations")) + (f", best at {best.get('iteration')}" if best.get("iteration") else "")],
@@ -89,18 +93,27 @@ def run_tables(summary: dict[str, Any], label: str = "") -> list[Table]:
     for name in names:
         b = bounds.get(name) or {}
         design_rows.append([name, units.get(name, ""), _num((best.get("design") or {}).get(name)),
+                            *([_num((feasible.get("design") or {}).get(name))] if has_feasible else []),
                             _num((ref.get("design") or {}).get(name)), _num(b.get("lower")), _num(b.get("upper"))])
-    design_rows.append([obj.get("name", ""), unit, _num(best.get("value")), _num(ref.get("value")), "", ""])
+    design_rows.append([obj.get("name", ""), unit, _num(best.get("value")),
+                        *([_num(feasible.get("value"))] if has_feasible else []), _num(ref.get("value")), "", ""])
+    design_columns = ["parameter", "unit", "best", *(["best feasible"] if has_feasible else []), "G", "lower", "upper"]
     outcomes = summary.get("outcomes") or {}
     total = sum(int(v) for v in outcomes.values()) or 1
     outcome_rows = [[code, _int(count), f"{100 * int(count) / total:.1f} %", reason_meaning(code, str(summary.get("mechanism")))]
                     for code, count in sorted(outcomes.items(), key=lambda kv: (kv[0] != "feasible", -int(kv[1])))]
     return [
         Table("run", ["", ""], run_rows),
-        Table("best design", ["parameter", "unit", "best", "G", "lower", "upper"], design_rows,
-              [False, False, True, True, True, True]),
+        Table("best design", design_columns, design_rows, [False, False] + [True] * (len(design_columns) - 2)),
         Table("outcomes", ["outcome", "evaluations", "share", "meaning"], outcome_rows, [False, True, True, False]),
     ]
+
+
+def _best_feasible_text(record: dict[str, Any] | None, unit: str) -> str:
+    """The best feasible design's value and its evaluation (the ``evaluation`` of evaluations.csv), or that there is none."""
+    if not record:
+        return "none: no feasible design was evaluated"
+    return f"{_num(record.get('value'))} {unit} (evaluation {_int(record.get('evaluation'))})"
 
 
 def runs_table(summaries: Sequence[dict[str, Any]], labels: Sequence[str]) -> Table:

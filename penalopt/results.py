@@ -198,8 +198,12 @@ class Journal:
         self.batches = 0
         self.model_calls = 0
         self.outcomes: Counter[str] = Counter()
+        # the best design by cost (feasible or not: past the border f(B') + s·d can win), and the
+        # best feasible one (None until one is evaluated); both rebuilt by the replay of a resume
         self.best: dict[str, Any] | None = None
         self._best_cost = math.inf
+        self.best_feasible: dict[str, Any] | None = None
+        self.best_feasible_cost = math.inf
         self.iteration = 0
         self.replay: list[EvaluationBatch] = []
         self.replay_iterations = 0
@@ -314,18 +318,27 @@ class Journal:
         j = int(np.argmin(costs))
         if costs[j] < self._best_cost:
             self._best_cost = float(costs[j])
-            self.best = {
-                "design": dict(zip(self.names, batch.designs[j].tolist())),
-                "value": float(batch.value[j]),
-                "raw_value": float(batch.raw_value[j]),
-                "feasible": bool(batch.feasible[j]),
-                "reason": batch.reason[j],
-                "evaluation": self.n + j,
-                "iteration": self.iteration + 1,
-            }
+            self.best = self._record(batch, j)
+        if batch.feasible.any():
+            k = int(np.argmin(np.where(batch.feasible, costs, np.inf)))
+            if costs[k] < self.best_feasible_cost:
+                self.best_feasible_cost = float(costs[k])
+                self.best_feasible = self._record(batch, k)
         self.n += len(batch)
         self.batches += 1
         self.model_calls += int(batch.model_calls.sum())
+
+    def _record(self, batch: EvaluationBatch, j: int) -> dict[str, Any]:
+        """Row ``j`` of a batch as summary.json's record of a design (``best``, ``best_feasible``)."""
+        return {
+            "design": dict(zip(self.names, batch.designs[j].tolist())),
+            "value": float(batch.value[j]),
+            "raw_value": float(batch.raw_value[j]),
+            "feasible": bool(batch.feasible[j]),
+            "reason": batch.reason[j],
+            "evaluation": self.n + j,
+            "iteration": self.iteration + 1,
+        }
 
     def write_iteration(self, iteration: int, evaluations: int, best_value: float, wall_s: float) -> None:
         replayed = iteration <= self.replay_iterations

@@ -13,6 +13,7 @@ Nothing here knows a mechanism or an optimiser by name.
 
 from __future__ import annotations
 
+import math
 import platform
 import signal
 import sys
@@ -39,6 +40,7 @@ class RunProgress:
     best_feasible: bool
     wall_s: float  # including the time spent before a resume
     replayed: bool  # answered from the journal of a resumed run (no new work)
+    best_feasible_value: float = math.nan  # the best feasible design's value so far; NaN while there is none
 
 
 ProgressFn = Callable[[RunProgress], None]
@@ -81,43 +83,36 @@ class StopRequest:
 class MovingReference:
     """penalty.reference_update: best_feasible (footnote 6): G follows the best feasible design.
 
-    Between iterations, G moves to the best feasible design evaluated so far if it
-    is strictly better than the G in force. The move depends on the journaled
-    records alone, so a replay moves G at the same points; the journal writes each
-    G (references.csv) and the G in force with every evaluation.
+    Between iterations, G moves to the best feasible design evaluated so far (the
+    journal's ``best_feasible``) if it is strictly better than the G in force. The
+    move depends on the journaled records alone, so a replay moves G at the same
+    points; the journal writes each G (references.csv) and the G in force with
+    every evaluation.
     """
 
     def __init__(self, targets: list, journal: Journal, sense: float, reference: np.ndarray, f_g: float):
         self.targets, self.journal, self.sense = targets, journal, sense
         self.cost = sense * f_g  # of the G in force
-        self.best_cost, self.best_design = np.inf, None
         journal.write_reference(0, 0, reference, f_g)
 
-    def see(self, batch) -> None:
-        costs = np.where(batch.feasible & np.isfinite(batch.cost), batch.cost, np.inf)
-        j = int(np.argmin(costs))
-        if costs[j] < self.best_cost:
-            self.best_cost, self.best_design = float(costs[j]), batch.designs[j].copy()
-
     def update(self, iteration: int, evaluations: int) -> None:
-        if self.best_design is None or not self.best_cost < self.cost:
+        best, cost = self.journal.best_feasible, self.journal.best_feasible_cost
+        if best is None or not cost < self.cost:
             return
-        value = self.sense * self.best_cost
-        self.cost = self.best_cost
+        design, value = np.array(list(best["design"].values())), self.sense * cost
+        self.cost = cost
         for target in self.targets:
-            target.set_reference(self.best_design, value)
-        self.journal.write_reference(iteration, evaluations, self.best_design, value)
+            target.set_reference(design, value)
+        self.journal.write_reference(iteration, evaluations, design, value)
 
 
 class EvaluationChain:
     """The batched cost function an optimiser sees: replay or evaluate, journal, stop checks."""
 
-    def __init__(self, evaluate: Callable, journal: Journal, stop: StopRequest,
-                 reference: MovingReference | None = None):
+    def __init__(self, evaluate: Callable, journal: Journal, stop: StopRequest):
         self.evaluate = evaluate
         self.journal = journal
         self.stop = stop
-        self.reference = reference
 
     def __call__(self, designs: np.ndarray) -> np.ndarray:
         self.stop.check()
@@ -126,8 +121,6 @@ class EvaluationChain:
         if fresh:
             batch = self.evaluate(designs)
         self.journal.write_batch(batch, write=fresh)
-        if self.reference is not None:
-            self.reference.see(batch)
         self.stop.check()  # the batch is journaled: a safe point to stop
         return batch.cost
 
@@ -163,12 +156,13 @@ def execute(study, journal: Journal, *, progress: ProgressFn | None = None) -> R
         if reference is not None:
             reference.update(rec.iteration, rec.evaluations)
         if progress is not None:
-            best = journal.best or {}
+            best, feasible = journal.best or {}, journal.best_feasible or {}
             progress(RunProgress(rec.iteration, rec.evaluations, sense * rec.best_cost, bool(best.get("feasible", False)),
-                                 rec.wall_s, rec.iteration <= journal.replay_iterations))
+                                 rec.wall_s, rec.iteration <= journal.replay_iterations,
+                                 feasible.get("value", math.nan)))
 
     offset = journal.replay_wall_s  # wall time already spent before a resume
-    problem = Problem(EvaluationChain(evaluate, journal, stop, reference), study.lower, study.upper, study.x0, study.termination,
+    problem = Problem(EvaluationChain(evaluate, journal, stop), study.lower, study.upper, study.x0, study.termination,
                       sense=sense, on_iteration=on_iteration, clock=lambda: time.perf_counter() + offset)
     optimizer = study.optimizer_class(study.optimizer_options)
     rng = np.random.default_rng(study.spec.seed)
@@ -216,6 +210,7 @@ def build_summary(study, journal: Journal, settings: dict[str, Any], f_g: float,
         "optimizer": study.spec.optimizer["name"],
         "seed": study.spec.seed,
         "best": best,
+        "best_feasible": journal.best_feasible,  # None (null) when no feasible design was evaluated
         "reference": {"design": dict(zip(study.names, (journal.references[0][0] if journal.references
                                                        else study.objective.reference).tolist())), "value": f_g},
         **({"reference_updates": len(journal.references) - 1,

@@ -69,6 +69,10 @@ def objective_from_spec(spec_data: dict[str, Any], file: str) -> PenalisedObject
 class StudyResult:
     """What a run gives back, as scipy's OptimizeResult does: the best design and how it was found.
 
+    ``best_feasible`` says whether the best design is feasible; past the border the
+    penalised value f(B') + s·d can beat every built design, so the best feasible
+    design is given apart (``best_feasible_design``, ``best_feasible_value``,
+    ``best_feasible_evaluation``: summary.json's ``best_feasible`` record).
     ``history`` and ``evaluations`` are DataFrames with the columns of history.csv
     and evaluations.csv (read from the run folder, or kept in memory when the run
     wrote none).
@@ -101,6 +105,21 @@ class StudyResult:
     @property
     def raw_value(self) -> float:
         return float((self.summary.get("best") or {}).get("raw_value", float("nan")))
+
+    @property
+    def best_feasible_design(self) -> dict[str, float]:
+        """The best feasible design evaluated (name → value); empty when none was."""
+        return dict((self.summary.get("best_feasible") or {}).get("design", {}))
+
+    @property
+    def best_feasible_value(self) -> float:
+        """Its value, in the objective's own sense and unit; NaN when no feasible design was evaluated."""
+        return float((self.summary.get("best_feasible") or {}).get("value", float("nan")))
+
+    @property
+    def best_feasible_evaluation(self) -> int | None:
+        """Its row in evaluations.csv (from 0); None when no feasible design was evaluated."""
+        return (self.summary.get("best_feasible") or {}).get("evaluation")
 
     @property
     def outcomes(self) -> dict[str, int]:
