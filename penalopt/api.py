@@ -12,8 +12,9 @@ With a mechanism, an optimiser other than the simplex (which stops on its own
 convergence test) gets ``max_evaluations=10_000`` unless a stopping test is given.
 
 ``minimize`` returns a StudyResult (best design as name → value, value, raw value,
-feasibility, stop reason, counts by outcome, evaluations to best, ``history`` and
-``evaluations`` as DataFrames) and writes nothing unless ``out`` names a run folder.
+feasibility, the best feasible design with its value and evaluation, stop reason, counts
+by outcome, evaluations to best, ``history`` and ``evaluations`` as DataFrames) and writes
+nothing unless ``out`` names a run folder.
 Bad input raises ConfigError with the field it concerns, as the CLI reports it.
 """
 
