@@ -187,3 +187,19 @@ def test_a_resumed_run_ends_with_the_same_best_feasible(past_border, tmp_path, k
     s = read_summary(run)
     assert s["resumed"] is True and s["replayed_evaluations"] == kept
     assert s["best_feasible"] == ref["best_feasible"] and s["best"] == ref["best"]
+
+
+def test_a_summary_from_before_best_feasible_shows_as_it_did(past_border):
+    """No row and no column where the key is missing; a null record still gets its row."""
+    from penalopt.report import run_tables
+
+    folder, _ = past_border
+    old = read_summary(folder)
+    del old["best_feasible"]
+    run, design, _ = run_tables(old)
+    assert "best feasible" not in [r[0] for r in run.rows]
+    assert design.columns == ["parameter", "unit", "best", "G", "lower", "upper"]
+    assert all(len(r) == 6 for r in design.rows)
+    run, design, _ = run_tables({**old, "best_feasible": None})
+    assert ["best feasible", "none: no feasible design was evaluated"] in run.rows
+    assert design.columns[3] == "best feasible" and all(r[3] == "—" for r in design.rows)
