@@ -1,4 +1,8 @@
-"""penalopt's command line: parses, calls the library, prints. Nothing else lives here."""
+"""penalopt's command line: parses, calls the library, prints. Nothing else lives here.
+
+The library (and numpy, scipy, numba, pandas behind it) is imported inside the commands,
+so that ``--help`` and shell completion answer without loading it.
+"""
 
 from __future__ import annotations
 
@@ -9,10 +13,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from penalopt.config import load_study
 from penalopt.errors import ConfigError, PenaloptError
-from penalopt.results import check_writable
-from penalopt.study import build_study, check_reference, evaluate_design, load_run, resume_study, run_study
 
 from .progress import EveryOpt, JsonOpt, ProgressMode, ProgressOpt, QuietOpt
 
@@ -32,10 +33,14 @@ def fail(message: str) -> None:
 
 
 def _load(study: Path, overrides: list[str] | None, seed: int | None = None):
+    from penalopt.config import load_study
+
     extra = list(overrides or [])
     if seed is not None:
         extra.append(f"seed={seed}")
     spec = load_study(study, extra)
+    from penalopt.study import build_study  # pandas and the rest: only once the file has passed its checks
+
     return build_study(spec, file=str(study))
 
 
@@ -53,6 +58,9 @@ def run(
     progress_every: EveryOpt = 1.0,
 ) -> None:
     """Run a study: optimise the penalised objective and write the results folder."""
+    from penalopt.results import check_writable
+    from penalopt.study import check_reference, load_run, resume_study, run_study
+
     result = None
     try:
         if resume is not None:
@@ -118,6 +126,9 @@ def validate(study: StudyArg, set_: SetOpt = None) -> None:
     """Check a study file without running it (schema, bounds, and that G assembles)."""
     try:
         s = _load(study, set_)
+        from penalopt.results import check_writable
+        from penalopt.study import check_reference
+
         f_g = check_reference(s)
         check_writable(s.default_run_folder())
     except PenaloptError as exc:
@@ -134,6 +145,8 @@ def evaluate(
     set_: SetOpt = None,
 ) -> None:
     """Evaluate one design through the penalised objective; print a JSON record."""
+    from penalopt.study import evaluate_design
+
     try:
         s = _load(study, set_)
         point = dict(zip(s.names, s.objective.reference.tolist()))
@@ -177,7 +190,7 @@ def init(
     """Write a complete, commented study file for a mechanism: every field with its default and meaning."""
     from penalopt.config import FILL
     from penalopt.errors import OutputError
-    from penalopt.results import write_output_file
+    from penalopt.results import check_writable, write_output_file
     from penalopt.scaffold import default_objective, resolve_mechanism_class, study_name, study_template
 
     to_stdout = out is not None and str(out) == "-"

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import math
+import sys
 from typing import Any
-
-import numpy as np
 
 
 def fmt_number(x: Any, digits: int = 4) -> str:
@@ -13,11 +12,13 @@ def fmt_number(x: Any, digits: int = 4) -> str:
     integers as integers, '' for NaN/None."""
     if x is None:
         return ""
-    if isinstance(x, (bool, np.bool_)):
+    # a numpy scalar means numpy is loaded: not importing it here keeps the command line's start light
+    np = sys.modules.get("numpy")
+    if isinstance(x, (bool, np.bool_) if np else bool):
         return "yes" if x else "no"
     if isinstance(x, str):
         return x
-    if isinstance(x, (int, np.integer)):
+    if isinstance(x, (int, np.integer) if np else int):
         return str(int(x))
     try:
         f = float(x)

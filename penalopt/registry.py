@@ -3,7 +3,10 @@
 A study names what it uses (``mechanism: {name: hunt}``, ``optimizer: {name: ga}``).
 A name resolves, in this order, to
 
-1. a class registered under it inside penalopt (``@MECHANISMS.register``);
+1. a class registered under it inside penalopt (``@MECHANISMS.register``), or a built-in
+   declared by name as a ``module:attribute`` string (``MECHANISMS.declare``) whose module
+   is imported only when the name is first used, so that listing names, completing them
+   in a shell or checking a study file's schema never loads numba or scipy;
 2. a ``module:attribute`` reference to an importable class (``my_pkg.linkages:FiveBar``);
 3. a class defined in a Python file named beside it (``file: mechanisms/five_bar.py``,
    relative to the study file), the attribute being ``name``;
@@ -53,24 +56,47 @@ class Registry(Mapping[str, type]):
         self.group = group
         self._check = check
         self._classes: dict[str, type] = {}
+        self._declared: dict[str, str] = {}  # built-in name → "module:attribute", imported on first use
         self._given: dict[str, type] = {}  # classes handed to the Python API directly, by reference
 
-    # -- the mapping of built-in (registered) classes -------------------------------------
+    # -- the mapping of built-in (registered or declared) classes --------------------------
     def __getitem__(self, name: str) -> type:
+        if name not in self._classes and name in self._declared:
+            return self._load_declared(name)
         return self._classes[name]
 
     def __iter__(self) -> Iterator[str]:
-        return iter(self._classes)
+        return iter({**dict.fromkeys(self._declared), **dict.fromkeys(self._classes)})
 
     def __len__(self) -> int:
-        return len(self._classes)
+        return len(self._declared.keys() | self._classes.keys())
+
+    def __contains__(self, name: object) -> bool:  # without importing a declared module
+        return name in self._classes or name in self._declared
+
+    def declare(self, name: str, ref: str) -> None:
+        """A built-in known by name now, its class ``ref`` (module:attribute) imported on first use."""
+        if name in self:
+            raise ValueError(f"{self.kind} {name!r} is registered twice")
+        self._declared[name] = ref
+
+    def _load_declared(self, name: str) -> type:
+        module, _, attr = self._declared[name].partition(":")
+        cls = getattr(importlib.import_module(module), attr)  # a built-in: its import errors are bugs, not user errors
+        if getattr(cls, "name", None) != name:
+            raise ValueError(f"{self._declared[name]} is declared as {self.kind} {name!r} "
+                             f"but is named {getattr(cls, 'name', None)!r}")
+        self._classes.setdefault(name, cls)  # importing the module may have registered it already
+        return self._classes[name]
 
     def register(self, cls: type) -> type:
-        """Class decorator: add ``cls`` under its ``name`` attribute; a name is taken once."""
+        """Class decorator: add ``cls`` under its ``name`` attribute; a name is taken once
+        (a declared name by the very class it was declared as)."""
         name = getattr(cls, "name", None)
         if not isinstance(name, str) or not name:
             raise ValueError(f"{cls!r} has no name to register under")
-        if name in self._classes:
+        declared = self._declared.get(name)
+        if name in self._classes or (declared is not None and declared != f"{cls.__module__}:{cls.__qualname__}"):
             raise ValueError(f"{self.kind} {name!r} is registered twice")
         self._classes[name] = cls
         return cls
@@ -83,7 +109,7 @@ class Registry(Mapping[str, type]):
         it could not be imported again (defined in a notebook or inside a function).
         """
         name = getattr(cls, "name", None)
-        if isinstance(name, str) and self._classes.get(name) is cls:
+        if isinstance(name, str) and name in self and self[name] is cls:
             return name
         problems = self._check(cls) if self._check else []
         if problems:
@@ -98,7 +124,7 @@ class Registry(Mapping[str, type]):
 
     def available(self) -> dict[str, str]:
         """Every name a study can use without a file: built-in and installed plug-ins (name → origin)."""
-        out = {name: "penalopt" for name in self._classes}
+        out = {name: "penalopt" for name in self}
         for name, ep in self.entry_points().items():
             out.setdefault(name, f"entry point {ep.value}")
         return out
@@ -109,8 +135,8 @@ class Registry(Mapping[str, type]):
             raise PluginError(f"a {self.kind} name must be a non-empty string")
         if file is not None:
             cls = _load_from_file(Path(file), name, base_dir)
-        elif name in self._classes:
-            return self._classes[name]
+        elif name in self:
+            return self[name]
         elif name in self._given:
             return self._given[name]
         elif ":" in name:

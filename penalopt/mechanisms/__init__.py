@@ -1,4 +1,8 @@
-"""Mechanism registry: a YAML ``mechanism: {name: …}`` resolves here (or to a plug-in)."""
+"""Mechanism registry: a YAML ``mechanism: {name: …}`` resolves here (or to a plug-in).
+
+The built-in mechanisms are declared by name: their modules (and numba, which compiles
+their kernels) are imported when a study first uses one, not when the registry is read.
+"""
 
 from __future__ import annotations
 
@@ -39,13 +43,21 @@ def check_mechanism(cls: type) -> list[str]:
 MECHANISMS = Registry("mechanism", "penalopt.mechanisms", check=check_mechanism)
 register = MECHANISMS.register
 
-from .ejector import PlanarEjector  # noqa: E402  (registered below, after the registry exists)
-from .hunt import HuntPlatform  # noqa: E402
-from .planar import PlanarLinkage  # noqa: E402
+_BUILT_IN = {  # name → (module, class); the class is also reached as penalopt.mechanisms.<class>
+    "ejector": ("penalopt.mechanisms.ejector", "PlanarEjector"),
+    "hunt": ("penalopt.mechanisms.hunt", "HuntPlatform"),
+    "planar": ("penalopt.mechanisms.planar", "PlanarLinkage"),
+}
+for _name, (_module, _cls) in _BUILT_IN.items():
+    MECHANISMS.declare(_name, f"{_module}:{_cls}")
+_BY_CLASS = {cls: name for name, (_, cls) in _BUILT_IN.items()}
 
-register(PlanarEjector)
-register(HuntPlatform)
-register(PlanarLinkage)
+
+def __getattr__(attr: str):
+    if attr in _BY_CLASS:
+        return MECHANISMS[_BY_CLASS[attr]]
+    raise AttributeError(f"module {__name__!r} has no attribute {attr!r}")
+
 
 def describe(cls: type[Mechanism]) -> dict:
     """What a study needs to know of a mechanism: parameters, objectives, thresholds, options."""
