@@ -28,6 +28,12 @@ Layouts
     "paper": [...]}`` with the records of the csv (NaN written as null) and
     the per-group statistics.
 
+Runs of a sweep (folders listed in a sweep's ``index.csv``) are named by what the sweep
+varies: each record gets the sweep's name, ``axes`` (e.g. ``penalty.slope=10,
+optimizer.name=cma``; the seed aside, as it is what repeats) and one ``axis.<name>`` column per
+swept quantity; the groups across seeds carry the same ``axes`` label instead of a settings
+fingerprint, and the human tables show one column (or row) per swept quantity.
+
 Runs of different mechanisms may be compared in one call: the parameter rows
 are the union of the mechanisms' parameters (in order of first appearance) and
 a run has no value for the parameters of another mechanism.
@@ -129,6 +135,8 @@ RUN_COLUMNS = [
     "model_calls",
     "wall_time_s",
 ]
+# with runs of a sweep: its name and the point's swept values (seed aside), then axis.<name> per swept quantity
+SWEEP_COLUMNS = ["sweep", "axes"]
 # with a target (compare --target): read from evaluations.csv, feasible designs only
 TARGET_COLUMNS = ["target", "reached", "evaluations_to_target", "best_feasible_value"]
 STAT_FIELDS = ("best_value", "evaluations_to_best")
@@ -194,6 +202,72 @@ def strategy_label(summary: dict[str, Any]) -> str:
     if penalty.get("reference_update", "fixed") != "fixed":
         label += " + moving G"
     return label
+
+
+# -- runs of a sweep -------------------------------------------------------------------------
+def _text(value: Any) -> str:
+    return value if isinstance(value, str) else json.dumps(value)
+
+
+def _mapping_keys(values: list[Any]) -> list[str]:
+    """The keys that tell an axis's mapping values apart: ``name`` alone where the names do,
+    else ``name`` and every key whose value is not the same in all of them."""
+    distinct = list({json.dumps(v, sort_keys=True, default=str): v for v in values if isinstance(v, dict)}.values())
+    names = [v.get("name") for v in distinct]
+    if distinct and all(isinstance(n, str) for n in names) and len(set(names)) == len(names):
+        return ["name"]
+    keys = list(dict.fromkeys(k for v in distinct for k in v))
+    differ = [k for k in keys if len({json.dumps(v[k], default=str) if k in v else None for v in distinct}) > 1]
+    return list(dict.fromkeys((["name"] if "name" in keys else []) + (differ or keys)))
+
+
+def axis_values(points: dict[str, dict[str, Any]]) -> dict[str, dict[str, str]]:
+    """Per point of a sweep (as sweep.read_index_axes gives them): its swept quantities and their
+    values as text. An axis of plain values is itself (``penalty.slope`` → "10"); an axis of
+    mappings is named by the keys that tell its values apart (``optimizer.name`` → "cma")."""
+    axes = list(dict.fromkeys(a for values in points.values() for a in values))
+    keys = {a: _mapping_keys([values.get(a) for values in points.values()]) for a in axes}
+    out = {}
+    for point, values in points.items():
+        named: dict[str, str] = {}
+        for a in axes:
+            v = values.get(a)
+            if isinstance(v, dict):
+                named.update({f"{a}.{k}": _text(v[k]) for k in keys[a] if k in v})
+            else:
+                named[a] = _text(v)
+        out[point] = named
+    return out
+
+
+def sweep_points(folders: Sequence[Path]) -> tuple[list[Path], list[tuple[str, dict[str, str]] | None]]:
+    """The folders, a sweep's runs together in the order of its index (where its first run was),
+    and per folder (sweep name, its swept values) where the folder beside it holds the index of
+    a sweep that lists it, else None."""
+    from .sweep import read_index_axes
+
+    by_sweep: dict[Path, dict[str, dict[str, str]] | None] = {}
+    first: dict[Path, int] = {}
+    found, order = [], []
+    for i, folder in enumerate(folders):
+        where = Path(folder).resolve()
+        if where.parent not in by_sweep:
+            points = read_index_axes(where.parent)
+            by_sweep[where.parent] = axis_values(points) if points else None
+        points = by_sweep[where.parent]
+        if points and where.name in points:
+            found.append((where.parent.name, points[where.name]))
+            order.append((first.setdefault(where.parent, i), list(points).index(where.name)))
+        else:
+            found.append(None)
+            order.append((i, 0))
+    ranks = sorted(range(len(folders)), key=order.__getitem__)
+    return [folders[i] for i in ranks], [found[i] for i in ranks]
+
+
+def axes_label(values: dict[str, str]) -> str:
+    """``penalty.slope=10, optimizer.name=cma``: what a sweep point varies, the seed aside."""
+    return ", ".join(f"{k}={v}" for k, v in values.items() if k != "seed")
 
 
 def target_record(folder: Path, sense: str, target: float) -> dict[str, Any]:
@@ -304,18 +378,23 @@ class Comparison:
     notes: list[str] = field(default_factory=list)
 
     target: float | None = None
+    axes: list[str] | None = None  # with runs of a sweep: the swept quantities (axis.<name> columns), seed aside
 
     def records(self, *, include_paper: bool = True) -> pd.DataFrame:
         """Runs then paper references, every column present (csv/json order)."""
         frames = [self.runs] + ([self.paper] if include_paper and not self.paper.empty else [])
         df = pd.concat(frames, ignore_index=True) if len(frames) > 1 else self.runs.copy()
-        cols = (RUN_COLUMNS + (TARGET_COLUMNS if self.target is not None else [])
-                + [f"best.{n}" for n in self.parameters] + [f"unit.{n}" for n in self.parameters])
-        df = df.reindex(columns=cols)
+        df = df.reindex(columns=_columns(self.parameters, self.target, self.axes))
         for name in (c for c in INT_COLUMNS if c in df):
             # counts stay integers in the csv even where some are missing (nullable Int64)
             df[name] = pd.to_numeric(df[name], errors="coerce").round().astype("Int64")
         return df
+
+
+def _columns(params: list[str], target: float | None, axes: list[str] | None) -> list[str]:
+    return (RUN_COLUMNS + (SWEEP_COLUMNS + [f"axis.{a}" for a in axes] if axes is not None else [])
+            + (TARGET_COLUMNS if target is not None else [])
+            + [f"best.{n}" for n in params] + [f"unit.{n}" for n in params])
 
 
 def compare(paths: Iterable[str | Path], *, paper: str | None = None, target: float | None = None) -> Comparison:
@@ -324,10 +403,17 @@ def compare(paths: Iterable[str | Path], *, paper: str | None = None, target: fl
     With ``target`` (an objective value, in its unit) each run also says whether a
     feasible design reached it and after how many evaluations (from its journal).
     """
-    folders = find_run_folders(paths)
+    folders, points = sweep_points(find_run_folders(paths))
     summaries = [load_summary(f) for f in folders]
     labels = run_labels(folders)
     records = [run_record(f, s, lab) for f, s, lab in zip(folders, summaries, labels)]
+    axes: list[str] | None = None
+    for rec, point in zip(records, points):
+        if point is not None:
+            sweep, values = point
+            swept = {k: v for k, v in values.items() if k != "seed"}  # the seed has its own column
+            rec.update({"sweep": sweep, "axes": axes_label(values), **{f"axis.{k}": v for k, v in swept.items()}})
+            axes = list(dict.fromkeys((axes or []) + list(swept)))
     if target is not None:
         senses = {r["sense"] for r in records}
         if len(senses) > 1:
@@ -357,12 +443,11 @@ def compare(paths: Iterable[str | Path], *, paper: str | None = None, target: fl
                 params.append(name)
         paper_df = pd.DataFrame(precs)
     runs = pd.DataFrame(records)
-    cols = (RUN_COLUMNS + (TARGET_COLUMNS if target is not None else [])
-            + [f"best.{n}" for n in params] + [f"unit.{n}" for n in params])
+    cols = _columns(params, target, axes)
     runs = runs.reindex(columns=cols)
     if not paper_df.empty:
         paper_df = paper_df.reindex(columns=cols)
-    return Comparison(runs, group_statistics(runs), paper_df, params, paper, notes, target)
+    return Comparison(runs, group_statistics(runs), paper_df, params, paper, notes, target, axes)
 
 
 def _better(values: pd.Series, sense: str) -> float:
@@ -373,9 +458,11 @@ def _better(values: pd.Series, sense: str) -> float:
 
 
 def group_statistics(runs: pd.DataFrame) -> pd.DataFrame:
-    """Per (study, optimizer): the number of runs, the seeds, and for the best value and
-    the evaluations to the best: median, min, max, quartiles and IQR.
+    """Per (study, optimizer, strategy, settings): the number of runs, the seeds, and for the best
+    value and the evaluations to the best: median, min, max, quartiles and IQR.
 
+    Runs of a sweep are told apart by their swept values (``axes``); other runs with the same
+    study, optimiser and strategy but other settings by a fingerprint of those settings.
     Quartiles are pandas' default (linear interpolation between order statistics).
     Runs without a best value (no evaluation written) count in ``runs`` but not in
     the statistics.
@@ -383,15 +470,18 @@ def group_statistics(runs: pd.DataFrame) -> pd.DataFrame:
     rows = []
     if runs.empty:
         return pd.DataFrame()
-    runs = runs.assign(strategy=runs["strategy"].fillna("border")) if "strategy" in runs else runs.assign(strategy="border")
-    key = ["study", "optimizer", "strategy", "variant"] if "variant" in runs else ["study", "optimizer", "strategy"]
-    variants = runs.groupby(key[:3], sort=False, dropna=False)[key[-1]].nunique()
+    swept = "axes" in runs
+    runs = runs.assign(strategy=runs["strategy"].fillna("border") if "strategy" in runs else "border",
+                       variant=runs["variant"] if "variant" in runs else "",
+                       axes=runs["axes"].fillna("") if swept else "")
+    key = ["study", "optimizer", "strategy", "variant", "axes"]
+    variants = runs[runs["axes"] == ""].groupby(key[:3], sort=False, dropna=False)["variant"].nunique()
     for values, grp in runs.groupby(key, sort=False, dropna=False):
-        study, optimizer, strategy = values[0], values[1], values[2]
+        study, optimizer, strategy, variant, axes = values
         sense = grp["sense"].iloc[0]
-        if len(key) == 4 and variants.get((study, optimizer, strategy), 1) > 1:
+        if not axes and variants.get((study, optimizer, strategy), 1) > 1:
             # the same study, optimiser and strategy with other settings (e.g. via --set): told apart
-            optimizer = f"{optimizer} [settings {values[3]}]"
+            optimizer = f"{optimizer} [settings {variant}]"
         row: dict[str, Any] = {
             "study": study,
             "optimizer": optimizer,
@@ -406,6 +496,9 @@ def group_statistics(runs: pd.DataFrame) -> pd.DataFrame:
             "best_value_best": _better(grp["best_value"], sense),
             "model_calls_median": float(pd.to_numeric(grp["model_calls"], errors="coerce").median()),
         }
+        if swept:
+            sweeps = grp["sweep"].dropna()
+            row.update(sweep=sweeps.iloc[0] if not sweeps.empty else None, axes=axes or None)
         if "reached" in grp:
             reached = grp["reached"].fillna(False).astype(bool)
             to_target = pd.to_numeric(grp["evaluations_to_target"], errors="coerce").dropna()
@@ -455,7 +548,7 @@ class _Row:
     units: list[str]
 
 
-def _display_rows(df: pd.DataFrame, params: list[str]) -> list[_Row]:
+def _display_rows(df: pd.DataFrame, params: list[str], axes: Sequence[str] = ()) -> list[_Row]:
     n = len(df)
     none = [""] * n
 
@@ -474,6 +567,7 @@ def _display_rows(df: pd.DataFrame, params: list[str]) -> list[_Row]:
         _Row("study", col("study"), none),
         _Row("optimizer", col("optimizer"), none),
         _Row("seed", [_int(s) for s in col("seed")], none),
+        *(_Row(a, col(f"axis.{a}"), none) for a in axes),  # a sweep's swept quantities, one each
         _Row("status", status, none),
         _Row("objective", objective, none),
         _Row("best value", best, [u or "" for u in col("objective_unit")]),
@@ -509,9 +603,10 @@ def _md_table(header: list[str], rows: list[list[str]], align: list[str]) -> str
     return "\n".join(lines)
 
 
-def markdown_runs(df: pd.DataFrame, params: list[str], layout: Layout = "auto") -> str:
-    """The human table of run (and paper) records; see the module docstring for the layouts."""
-    rows = _display_rows(df, params)
+def markdown_runs(df: pd.DataFrame, params: list[str], layout: Layout = "auto", axes: Sequence[str] = ()) -> str:
+    """The human table of run (and paper) records; see the module docstring for the layouts.
+    ``axes``: a sweep's swept quantities, one row (runs as columns) or column (runs as rows) each."""
+    rows = _display_rows(df, params, axes)
     labels = [str(x) for x in df["run"].tolist()]
     if layout == "auto":
         layout = "runs-as-columns" if len(df) <= AUTO_COLUMNS else "runs-as-rows"
@@ -522,14 +617,27 @@ def markdown_runs(df: pd.DataFrame, params: list[str], layout: Layout = "auto") 
         return _md_table(header, body, ["l", "l"] + ["r"] * len(labels))
     header = ["run"] + [f"{r.label} [{unit}]" if unit else r.label for r, (unit, _) in zip(rows, split)]
     body = [[_cell(lab)] + [cells[i] for _, cells in split] for i, lab in enumerate(labels)]
-    return _md_table(header, body, ["l"] * 6 + ["r"] * (len(header) - 6))
+    left = 6 + len(axes)  # run, study, optimizer, seed, the swept quantities, status, objective
+    return _md_table(header, body, ["l"] * left + ["r"] * (len(header) - left))
+
+
+def group_names(groups: pd.DataFrame) -> list[str] | None:
+    """The groups' names by their swept values (None without runs of a sweep); where two sweeps
+    give the same values, the sweep's name goes first (``sweep-a: penalty.slope=10``)."""
+    if "axes" not in groups:
+        return None
+    names = [a if isinstance(a, str) else "" for a in groups["axes"]]
+    sweeps = [w if isinstance(w, str) else "" for w in groups["sweep"]]
+    shared = {n for n in names if n and len({w for m, w in zip(names, sweeps) if m == n}) > 1}
+    return [f"{w}: {n}" if n in shared else n for n, w in zip(names, sweeps)]
 
 
 def markdown_groups(groups: pd.DataFrame) -> str:
-    header = ["study", "optimizer", "runs", "seeds", "best value: median", "min – max", "IQR",
-              "evaluations to best: median", "min – max", "IQR"]
+    names = group_names(groups)
+    header = ["study", *(["swept axes"] if names else []), "optimizer", "runs", "seeds", "best value: median",
+              "min – max", "IQR", "evaluations to best: median", "min – max", "IQR"]
     body = []
-    for g in groups.to_dict("records"):
+    for i, g in enumerate(groups.to_dict("records")):
         unit = g["objective_unit"] or ""
 
         def with_unit(x: Any) -> str:
@@ -538,7 +646,7 @@ def markdown_groups(groups: pd.DataFrame) -> str:
 
         seeds = ", ".join("" if s is None else str(s) for s in g["seeds"])
         body.append([
-            _cell(g["study"]), _cell(g["optimizer"]),
+            _cell(g["study"]), *([_cell(names[i])] if names else []), _cell(g["optimizer"]),
             f"{g['runs']}" + (f" ({g['completed']} completed)" if g["completed"] != g["runs"] else ""),
             seeds,
             with_unit(g["best_value_median"]),
@@ -548,24 +656,26 @@ def markdown_groups(groups: pd.DataFrame) -> str:
             f"{fmt_number(g['evaluations_to_best_min'])} – {fmt_number(g['evaluations_to_best_max'])}",
             fmt_number(g["evaluations_to_best_iqr"]),
         ])
-    return _md_table(header, body, ["l", "l", "r", "l"] + ["r"] * 6)
+    return _md_table(header, body, ["l"] * (len(header) - 8) + ["r", "l"] + ["r"] * 6)
 
 
 def markdown_head_to_head(groups: pd.DataFrame) -> str:
     """Per (study, optimizer, strategy): success rate, evaluations to the target, final values, model calls."""
-    header = ["study", "optimizer", "strategy", "runs", "reached target", "evaluations to target: median",
-              "best feasible: median", "best feasible: best", "model calls: median"]
+    names = group_names(groups)
+    header = ["study", *(["swept axes"] if names else []), "optimizer", "strategy", "runs", "reached target",
+              "evaluations to target: median", "best feasible: median", "best feasible: best", "model calls: median"]
     body = []
-    for g in groups.to_dict("records"):
+    for i, g in enumerate(groups.to_dict("records")):
         unit = g["objective_unit"] or ""
         body.append([
-            _cell(g["study"]), _cell(g["optimizer"]), _cell(g["strategy"]), str(g["runs"]),
+            _cell(g["study"]), *([_cell(names[i])] if names else []), _cell(g["optimizer"]), _cell(g["strategy"]),
+            str(g["runs"]),
             f"{g['reached']}/{g['runs']}", fmt_number(g["evaluations_to_target_median"]),
             f"{fmt_number(g['best_feasible_value_median'], 5)} {unit}".strip(),
             f"{fmt_number(g['best_feasible_value_best'], 5)} {unit}".strip(),
             fmt_number(g["model_calls_median"], 6),
         ])
-    return _md_table(header, body, ["l", "l", "l"] + ["r"] * 6)
+    return _md_table(header, body, ["l"] * (len(header) - 6) + ["r"] * 6)
 
 
 def to_markdown(cmp: Comparison, layout: Layout = "auto") -> str:
@@ -575,7 +685,7 @@ def to_markdown(cmp: Comparison, layout: Layout = "auto") -> str:
     if cmp.paper_table:
         title += f", with the paper's {PAPER[cmp.paper_table]['title']}"
     parts.append(f"## {title}")
-    parts.append(markdown_runs(cmp.records(), cmp.parameters, layout))
+    parts.append(markdown_runs(cmp.records(), cmp.parameters, layout, cmp.axes or ()))
     notes = ["best value: best design found (its penalised value if marked infeasible); "
              "evaluations to best: evaluations up to and including the best one"]
     if cmp.paper_table == "table3":
@@ -583,7 +693,8 @@ def to_markdown(cmp: Comparison, layout: Layout = "auto") -> str:
     notes += cmp.notes
     parts.append("\n".join(f"- {n}" for n in notes))
     if not cmp.groups.empty and (cmp.groups["runs"] > 1).any():
-        parts.append("## Across seeds (per study and optimizer)")
+        parts.append("## Across seeds (per study and swept axes)" if cmp.axes is not None
+                     else "## Across seeds (per study and optimizer)")
         parts.append(markdown_groups(cmp.groups))
         parts.append("- median, min – max and interquartile range (q3 − q1, linear interpolation) over the seeds")
     if cmp.target is not None and not cmp.groups.empty:

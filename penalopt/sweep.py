@@ -23,10 +23,12 @@ rewritten atomically after each finished point.
 
 from __future__ import annotations
 
+import ast
+import csv
 import itertools
-import os
-import multiprocessing
 import json
+import multiprocessing
+import os
 import re
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
@@ -199,8 +201,18 @@ def run_point(base: str, overrides: list[str], folder: str, threads: int = 1) ->
     return result.summary
 
 
+INDEX = "index.csv"
+
+
+def _axis_cell(value: Any) -> str:
+    """An axis value as the index writes it: a string as is, anything else (numbers, mappings) as JSON."""
+    return value if isinstance(value, str) else json.dumps(value)
+
+
 def _index_row(point: SweepPoint, summary: dict[str, Any] | None) -> dict[str, Any]:
-    row: dict[str, Any] = {"point": point.key, **point.values, "folder": str(point.folder)}
+    # the columns between "point" and "folder" are the axes, in the sweep file's order (read_index_axes)
+    row: dict[str, Any] = {"point": point.key, **{k: _axis_cell(v) for k, v in point.values.items()},
+                           "folder": str(point.folder)}
     if summary is None:
         row.update(status="pending")
         return row
@@ -215,9 +227,40 @@ def _index_row(point: SweepPoint, summary: dict[str, Any] | None) -> dict[str, A
 
 def write_index(sweep: Sweep, summaries: dict[str, dict[str, Any] | None]) -> Path:
     rows = [_index_row(p, summaries.get(p.key)) for p in sweep.points]
-    path = sweep.folder / "index.csv"
+    path = sweep.folder / INDEX
     atomic_write_text(path, pd.DataFrame(rows).to_csv(index=False))
     return path
+
+
+def read_index_axes(folder: str | Path) -> dict[str, dict[str, Any]] | None:
+    """Each point's axis values (point key → {axis: value}) from the index in the sweep folder
+    ``folder``; None where there is no sweep index. A value is the text the index holds (a number
+    as the sweep file wrote it), a mapping or list read back from its JSON."""
+    path = Path(folder) / INDEX
+    try:
+        with path.open(newline="", encoding="utf-8") as fh:
+            rows = list(csv.reader(fh))
+    except (OSError, UnicodeDecodeError):
+        return None
+    header = rows[0] if rows else []
+    if "point" not in header or "folder" not in header or header.index("point") > header.index("folder"):
+        return None
+    first, end = header.index("point"), header.index("folder")
+    axes = header[first + 1:end]
+    return {row[first]: {a: _axis_value(text) for a, text in zip(axes, row[first + 1:end])}
+            for row in rows[1:] if len(row) >= end}
+
+
+def _axis_value(text: str) -> Any:
+    if text and text[0] in "{[":
+        try:
+            return json.loads(text)
+        except json.JSONDecodeError:
+            try:  # an index written before mappings were written as JSON (Python's repr)
+                return ast.literal_eval(text)
+            except (ValueError, SyntaxError):
+                pass
+    return text
 
 
 def run_sweep(sweep: Sweep, *, progress: Callable[[str], None] | None = None, poll: Callable[[], None] | None = None,
@@ -243,7 +286,7 @@ def run_sweep(sweep: Sweep, *, progress: Callable[[str], None] | None = None, po
         say(f"{skipped} point(s) already complete, skipped")
     write_index(sweep, summaries)
     if not todo:
-        return sweep.folder / "index.csv", 0, skipped
+        return sweep.folder / INDEX, 0, skipped
     threads = max(1, (os.cpu_count() or 1) // sweep.spec.workers)
     args = [(str(sweep.base), p.overrides, str(p.folder), threads) for p in todo]
     by_folder = {str(p.folder): p for p in todo}
@@ -262,7 +305,7 @@ def run_sweep(sweep: Sweep, *, progress: Callable[[str], None] | None = None, po
                 tick()
     else:
         _run_dask(sweep, args, by_folder, summaries, say, tick, poll_s)
-    return sweep.folder / "index.csv", len(todo), skipped
+    return sweep.folder / INDEX, len(todo), skipped
 
 
 def _run_dask(sweep: Sweep, args, by_folder, summaries, say, tick, poll_s: float) -> None:
