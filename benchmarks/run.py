@@ -25,6 +25,9 @@ Sections (``--only`` takes a comma-separated list of these names):
     border      the paper GA, 60 generations in one process: the border search on model calls alone
                 beside the cheap-margin search (model and margin-only calls per infeasible design,
                 wall time; benchmarks/cost_model.py)
+    startup     how fast the command line answers: `penalopt --help`, shell completion, a study
+                file refused by its schema (`penalopt validate`), importing the CLI; fresh
+                interpreters, medians of 5
 
 Every figure is a median over repeats where repeats are made. The machine facts and
 the load average are printed with the table, because the figures depend on both.
@@ -60,7 +63,7 @@ from benchmarks import baseline  # noqa: E402
 from benchmarks.protocol import bench_protocol  # noqa: E402
 
 SECTIONS = ("throughput", "ga", "mainjob", "costmodel", "scaling", "ejector", "peers", "sweep", "protocol",
-            "yardstick", "cma", "border")
+            "yardstick", "cma", "border", "startup")
 TARGET_GDI = 58.5
 
 
@@ -625,11 +628,58 @@ def bench_sweep(rep: Report, quick: bool) -> None:
                 base_env={"NUMBA_NUM_THREADS": "1"})
 
 
+# -- 13. start-up of the command line -------------------------------------------------------
+STARTUP_TARGET_S = 0.3
+HEAVY = ("scipy", "pandas", "numba", "cma", "matplotlib", "dask")
+
+
+def _startup_wall(cmd: list[str], env: dict[str, str] | None = None, repeats: int = 5) -> tuple[float, float, str]:
+    """(median, fastest) wall seconds of a fresh process running ``cmd``, after one unclocked run; its stdout."""
+    env = {**os.environ, **(env or {})}
+    walls, out = [], ""
+    for i in range(repeats + 1):
+        t0 = time.perf_counter()
+        done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120, cwd=ROOT)
+        if i:
+            walls.append(time.perf_counter() - t0)
+        out = done.stdout
+    return statistics.median(walls), min(walls), out
+
+
+def bench_startup(rep: Report, quick: bool) -> None:
+    sec = "13 startup"
+    script = Path(sys.executable).parent / "penalopt"
+    cli = [str(script)] if script.is_file() else [sys.executable, "-m", "penalopt_cli.app"]
+    floor, _, _ = _startup_wall([sys.executable, "-c", "pass"])
+    rep.add(sec, "interpreter alone (python -c pass)", f"{floor:.3f} s", note="median of 5: the floor under every row below")
+    probe = ("import sys, penalopt_cli.app; "
+             f"print(','.join(m for m in {HEAVY!r} if m in sys.modules) or 'none')")
+    t, fast, heavy = _startup_wall([sys.executable, "-c", probe])
+    rep.add(sec, "import penalopt_cli.app", f"{t:.3f} s", note=f"fastest {fast:.3f} s; heavy libraries loaded: {heavy.strip()}")
+    with tempfile.TemporaryDirectory() as tmp:
+        import yaml
+
+        data = yaml.safe_load((CONFIGS / "ejector-torque.yaml").read_text(encoding="utf-8"))
+        data["penalty"]["extension"] = "linaer"  # refused by the schema, before a mechanism is built
+        bad = Path(tmp) / "study.yaml"
+        bad.write_text(yaml.safe_dump(data), encoding="utf-8")
+        cases = [
+            ("penalopt --help", cli + ["--help"], None),
+            ("shell completion (penalopt init <Tab>)", cli,
+             {"_PENALOPT_COMPLETE": "complete_bash", "COMP_WORDS": "penalopt init ", "COMP_CWORD": "2"}),
+            ("penalopt validate, a schema error", cli + ["validate", str(bad)], None),
+        ]
+        for label, cmd, env in cases:
+            t, fast, _ = _startup_wall(cmd, env)
+            rep.add(sec, label, f"{t:.3f} s", f"≤ {STARTUP_TARGET_S} s", verdict(t <= STARTUP_TARGET_S),
+                    note=f"median of 5 fresh processes, fastest {fast:.3f} s")
+
+
 from benchmarks.cost_model import bench_border, bench_costmodel, bench_mainjob  # noqa: E402
 
 BENCHES = {"throughput": bench_throughput, "ga": bench_ga, "mainjob": bench_mainjob, "costmodel": bench_costmodel,
            "scaling": bench_scaling, "ejector": bench_ejector, "peers": bench_peers, "sweep": bench_sweep,
-           "protocol": bench_protocol, "border": bench_border}
+           "protocol": bench_protocol, "border": bench_border, "startup": bench_startup}
 
 
 def _register_yardsticks() -> None:

@@ -164,16 +164,19 @@ def evaluate(
     typer.echo(json.dumps(record, indent=2, ensure_ascii=False))
 
 
-def _mechanism_names(incomplete: str) -> list[str]:
-    from penalopt.mechanisms import MECHANISMS
+def _completer(group: str):
+    """Shell completion of a registry's names, from the names alone (no module behind them imported)."""
 
-    return [n for n in sorted(MECHANISMS.available()) if n.startswith(incomplete)]
+    def complete(incomplete: str) -> list[str]:
+        from penalopt.registry import names
+
+        return [n for n in sorted(names(group)) if n.startswith(incomplete)]
+
+    return complete
 
 
-def _optimizer_names(incomplete: str) -> list[str]:
-    from penalopt.optimizers import OPTIMIZERS
-
-    return [n for n in sorted(OPTIMIZERS.available()) if n.startswith(incomplete)]
+_mechanism_names = _completer("penalopt.mechanisms")
+_optimizer_names = _completer("penalopt.optimizers")
 
 
 @app.command()

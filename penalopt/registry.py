@@ -3,10 +3,10 @@
 A study names what it uses (``mechanism: {name: hunt}``, ``optimizer: {name: ga}``).
 A name resolves, in this order, to
 
-1. a class registered under it inside penalopt (``@MECHANISMS.register``), or a built-in
-   declared by name as a ``module:attribute`` string (``MECHANISMS.declare``) whose module
-   is imported only when the name is first used, so that listing names, completing them
-   in a shell or checking a study file's schema never loads numba or scipy;
+1. a class built into penalopt (``BUILT_IN``: names and ``module:attribute`` strings, the
+   module imported only when the name is first used, so that listing names, completing
+   them in a shell or checking a study file's schema never loads numba or scipy), or one
+   registered under it at run time (``@OPTIMIZERS.register``);
 2. a ``module:attribute`` reference to an importable class (``my_pkg.linkages:FiveBar``);
 3. a class defined in a Python file named beside it (``file: mechanisms/five_bar.py``,
    relative to the study file), the attribute being ``name``;
@@ -30,6 +30,39 @@ from pathlib import Path
 from typing import Callable
 
 from .errors import PenaloptError
+
+
+# The built-in classes of each registry (by its entry-point group): name → "module:attribute".
+BUILT_IN: dict[str, dict[str, str]] = {
+    "penalopt.mechanisms": {
+        "ejector": "penalopt.mechanisms.ejector:PlanarEjector",
+        "hunt": "penalopt.mechanisms.hunt:HuntPlatform",
+        "planar": "penalopt.mechanisms.planar:PlanarLinkage",
+    },
+    "penalopt.optimizers": {
+        "simplex": "penalopt.optimizers.simplex:Simplex",
+        "ga": "penalopt.optimizers.genetic:Genetic",
+        "es": "penalopt.optimizers.evolution:Evolution",
+        "cma": "penalopt.optimizers.cmaes:CMA",
+        "de": "penalopt.optimizers.differential:DifferentialEvolution",
+        "lbfgsb": "penalopt.optimizers.lbfgsb:LBFGSB",
+        "bfgs": "penalopt.optimizers.bfgs:BFGS",
+    },
+}
+
+
+def installed(group: str) -> dict[str, metadata.EntryPoint]:
+    """The installed packages' plug-ins of an entry-point group, by name (none is imported)."""
+    return {ep.name: ep for ep in metadata.entry_points(group=group)}
+
+
+def names(group: str) -> dict[str, str]:
+    """Every name a study can use without a file: built-in and installed plug-ins (name → origin),
+    importing none of them (what shell completion offers)."""
+    out = dict.fromkeys(BUILT_IN.get(group, {}), "penalopt")
+    for name, ep in installed(group).items():
+        out.setdefault(name, f"entry point {ep.value}")
+    return out
 
 
 class PluginError(PenaloptError):
@@ -56,7 +89,7 @@ class Registry(Mapping[str, type]):
         self.group = group
         self._check = check
         self._classes: dict[str, type] = {}
-        self._declared: dict[str, str] = {}  # built-in name → "module:attribute", imported on first use
+        self._declared = dict(BUILT_IN.get(group, {}))  # built-in name → "module:attribute", imported on first use
         self._given: dict[str, type] = {}  # classes handed to the Python API directly, by reference
 
     # -- the mapping of built-in (registered or declared) classes --------------------------
@@ -73,12 +106,6 @@ class Registry(Mapping[str, type]):
 
     def __contains__(self, name: object) -> bool:  # without importing a declared module
         return name in self._classes or name in self._declared
-
-    def declare(self, name: str, ref: str) -> None:
-        """A built-in known by name now, its class ``ref`` (module:attribute) imported on first use."""
-        if name in self:
-            raise ValueError(f"{self.kind} {name!r} is registered twice")
-        self._declared[name] = ref
 
     def _load_declared(self, name: str) -> type:
         module, _, attr = self._declared[name].partition(":")
@@ -120,14 +147,11 @@ class Registry(Mapping[str, type]):
 
     # -- plug-ins ---------------------------------------------------------------------------
     def entry_points(self) -> dict[str, metadata.EntryPoint]:
-        return {ep.name: ep for ep in metadata.entry_points(group=self.group)}
+        return installed(self.group)
 
     def available(self) -> dict[str, str]:
-        """Every name a study can use without a file: built-in and installed plug-ins (name → origin)."""
-        out = {name: "penalopt" for name in self}
-        for name, ep in self.entry_points().items():
-            out.setdefault(name, f"entry point {ep.value}")
-        return out
+        """Every name a study can use without a file: built-in, registered and installed plug-ins (name → origin)."""
+        return {**dict.fromkeys(self, "penalopt"), **{k: v for k, v in names(self.group).items() if k not in self}}
 
     def resolve(self, name: str, *, file: str | Path | None = None, base_dir: str | Path | None = None) -> type:
         """The class a study means by ``name`` (and ``file``); PluginError if there is none."""

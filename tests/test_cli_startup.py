@@ -44,7 +44,7 @@ def _fresh(code: str, **env: str) -> dict:
 
 def _run_main(argv: list[str]) -> str:
     """Code that runs the CLI's main() in-process with ``argv``, keeping its exit code and stderr."""
-    return f"""
+    return textwrap.dedent(f"""
     import contextlib, io
     from penalopt_cli.app import main
     sys.argv = {["penalopt", *argv]!r}
@@ -56,7 +56,7 @@ def _run_main(argv: list[str]) -> str:
         except SystemExit as exc:
             out['code'] = exc.code
     out['stderr'], out['stdout'] = err.getvalue(), std.getvalue()
-    """
+    """)
 
 
 def test_importing_the_cli_and_the_config_loads_no_heavy_library():
@@ -80,15 +80,18 @@ def test_installed_script_help_imports_no_heavy_library():
 
 
 def test_help_and_shell_completion_load_no_heavy_library():
-    out = _fresh(_run_main(["--help"]))
-    assert out["code"] == 0 and "sweep" in out["stdout"] and out["heavy"] == []
+    # not even numpy: these answer every Tab of the shell
+    lean = "out['numpy'] = 'numpy' in sys.modules\n"
+    out = _fresh(_run_main(["--help"]) + lean)
+    assert out["code"] == 0 and "sweep" in out["stdout"] and out["heavy"] == [] and not out["numpy"]
     # bash completion of a mechanism name and of optimiser names: answered from the registries' names
-    out = _fresh(_run_main([]), _PENALOPT_COMPLETE="complete_bash", COMP_WORDS="penalopt init h", COMP_CWORD="2")
-    assert out["stdout"].split() == ["hunt"] and out["heavy"] == []
-    out = _fresh(_run_main([]), _PENALOPT_COMPLETE="complete_bash", COMP_WORDS="penalopt init hunt --optimizer ",
-                 COMP_CWORD="4")
+    out = _fresh(_run_main([]) + lean, _PENALOPT_COMPLETE="complete_bash", COMP_WORDS="penalopt init h",
+                 COMP_CWORD="2")
+    assert out["stdout"].split() == ["hunt"] and out["heavy"] == [] and not out["numpy"]
+    out = _fresh(_run_main([]) + lean, _PENALOPT_COMPLETE="complete_bash",
+                 COMP_WORDS="penalopt init hunt --optimizer ", COMP_CWORD="4")
     assert set(out["stdout"].split()) == {"simplex", "ga", "es", "cma", "de", "lbfgsb", "bfgs"}
-    assert out["heavy"] == []
+    assert out["heavy"] == [] and not out["numpy"]
 
 
 def _study(tmp_path: Path, **changes) -> Path:

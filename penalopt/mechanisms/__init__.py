@@ -1,12 +1,12 @@
 """Mechanism registry: a YAML ``mechanism: {name: …}`` resolves here (or to a plug-in).
 
-The built-in mechanisms are declared by name: their modules (and numba, which compiles
+The built-in mechanisms are known by name (penalopt.registry.BUILT_IN): their modules (and numba, which compiles
 their kernels) are imported when a study first uses one, not when the registry is read.
 """
 
 from __future__ import annotations
 
-from ..registry import Registry
+from ..registry import BUILT_IN, Registry
 from .base import (AssemblySettings, Mechanism, MechanismOptions, MechanismResult, Objective, Parameter, Threshold,
                    describe_reason, reason_code)
 from .loop import Closure, LoopMechanism, MechanismContractError
@@ -43,14 +43,8 @@ def check_mechanism(cls: type) -> list[str]:
 MECHANISMS = Registry("mechanism", "penalopt.mechanisms", check=check_mechanism)
 register = MECHANISMS.register
 
-_BUILT_IN = {  # name → (module, class); the class is also reached as penalopt.mechanisms.<class>
-    "ejector": ("penalopt.mechanisms.ejector", "PlanarEjector"),
-    "hunt": ("penalopt.mechanisms.hunt", "HuntPlatform"),
-    "planar": ("penalopt.mechanisms.planar", "PlanarLinkage"),
-}
-for _name, (_module, _cls) in _BUILT_IN.items():
-    MECHANISMS.declare(_name, f"{_module}:{_cls}")
-_BY_CLASS = {cls: name for name, (_, cls) in _BUILT_IN.items()}
+# the built-in classes are also reached as attributes: penalopt.mechanisms.HuntPlatform
+_BY_CLASS = {ref.partition(":")[2]: name for name, ref in BUILT_IN[MECHANISMS.group].items()}
 
 
 def __getattr__(attr: str):
