@@ -3,6 +3,10 @@
 Every problem is reported as a ConfigError that names the file, the field (as
 a dotted path) and what is allowed. Loading never constructs Python objects
 from YAML tags (safe loading) and refuses duplicate keys.
+
+The schema is checked before anything of the mechanisms or optimisers is imported
+(the registries and their numpy, numba and scipy come after), so that a file
+refused by it is refused at once.
 """
 
 from __future__ import annotations
@@ -16,10 +20,8 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from .errors import ConfigError
-from .mechanisms import MECHANISMS
-from .mechanisms.base import MechanismOptionError
 from .registry import PluginError
-from .optimizers import OPTIMIZERS, Termination
+from .registry import names as registry_names
 
 
 # -- YAML loading ----------------------------------------------------------------------
@@ -149,7 +151,7 @@ class StudySpec(_Strict):
     @classmethod
     def _has_name(cls, v: dict[str, Any]) -> dict[str, Any]:
         if "name" not in v:
-            raise ValueError("needs a name: one of " + ", ".join(sorted(OPTIMIZERS)))
+            raise ValueError("needs a name: one of " + ", ".join(sorted(registry_names("penalopt.optimizers"))))
         return v
 
 
@@ -227,6 +229,8 @@ def validate_study(data: dict[str, Any], *, file: str) -> StudySpec:
     except ValidationError as exc:
         raise _pydantic_error(exc, file, allowed=_allowed_keys()) from None
 
+    from .mechanisms.base import MechanismOptionError
+
     mname = spec.mechanism.name
     mech = resolve_mechanism(spec, file=file)
     if spec.mechanism.objective not in mech.objectives:
@@ -288,6 +292,8 @@ def validate_study(data: dict[str, Any], *, file: str) -> StudySpec:
 
 def resolve_mechanism(spec: StudySpec, *, file: str = "") -> type:
     """The mechanism class a study names (registered, module:Class, entry point or file)."""
+    from .mechanisms import MECHANISMS
+
     base_dir = Path(file).parent if file else None
     try:
         return MECHANISMS.resolve(spec.mechanism.name, file=spec.mechanism.file, base_dir=base_dir)
@@ -313,6 +319,8 @@ def resolve_option_paths(spec: StudySpec, mech: type, *, file: str = "") -> None
 
 def resolve_optimizer(spec: StudySpec, *, file: str = "") -> type:
     """The optimiser class a study names (registered, module:Class or entry point)."""
+    from .optimizers import OPTIMIZERS
+
     name = spec.optimizer["name"]
     if not isinstance(name, str):
         raise ConfigError(f"must be one name, not a {_kind(name)}; allowed: {', '.join(sorted(OPTIMIZERS))}",
@@ -348,11 +356,15 @@ def _check_strategy(spec: StudySpec, optimizer: type, file: str) -> None:
 
 
 def _rank_based() -> list[str]:
+    from .optimizers import OPTIMIZERS
+
     return sorted(n for n, c in OPTIMIZERS.items() if getattr(c, "rank_based", False))
 
 
 def split_optimizer(spec: StudySpec, *, file: str = ""):
     """(optimizer options model, Termination) from the optimizer mapping."""
+    from .optimizers import Termination
+
     cls = resolve_optimizer(spec, file=file)
     raw = {k: v for k, v in spec.optimizer.items() if k != "name"}
     term_keys = set(Termination.model_fields)

@@ -63,9 +63,11 @@ def test_importing_the_cli_and_the_config_loads_no_heavy_library():
     out = _fresh("""
     import penalopt_cli.app
     out['app'] = sorted(m for m in sys.modules if m.split('.')[0] in ('scipy', 'pandas', 'numba', 'cma'))
-    import penalopt.config, penalopt.mechanisms, penalopt.optimizers
+    import penalopt.config  # what `penalopt validate` imports first: the schema, without numpy
+    out['numpy'] = 'numpy' in sys.modules
+    import penalopt.mechanisms, penalopt.optimizers
     """)
-    assert out["app"] == [] and out["heavy"] == []
+    assert out["app"] == [] and not out["numpy"] and out["heavy"] == []
 
 
 def test_installed_script_help_imports_no_heavy_library():
@@ -113,11 +115,11 @@ def _study(tmp_path: Path, **changes) -> Path:
 def test_validate_reports_schema_errors_before_loading_a_mechanism(tmp_path):
     # a schema error: the field and its allowed values, exit 2, nothing heavy imported
     path = _study(tmp_path, **{"penalty.extension": "linaer"})
-    out = _fresh(_run_main(["validate", str(path)]))
+    out = _fresh(_run_main(["validate", str(path)]) + "out['numpy'] = 'numpy' in sys.modules\n")
     assert out["code"] == 2
     assert f"{path}: penalty.extension:" in out["stderr"]
     assert "'linear' or 'discontinuous'" in out["stderr"] and "(got 'linaer')" in out["stderr"]
-    assert out["heavy"] == []
+    assert out["heavy"] == [] and not out["numpy"]
     # an unknown mechanism: the registry lists its names without importing the mechanisms
     path = _study(tmp_path, **{"mechanism.name": "hnut"})
     out = _fresh(_run_main(["validate", str(path)]))
