@@ -633,29 +633,34 @@ STARTUP_TARGET_S = 0.3
 HEAVY = ("scipy", "pandas", "numba", "cma", "matplotlib", "dask")
 
 
-def _startup_wall(cmd: list[str], env: dict[str, str] | None = None, repeats: int = 5) -> tuple[float, float, str]:
-    """(median, fastest) wall seconds of a fresh process running ``cmd``, after one unclocked run; its stdout."""
-    env = {**os.environ, **(env or {})}
-    walls, out = [], ""
+def _startup_wall(cmd: list[str], env: dict[str, str] | None = None, repeats: int = 5) -> tuple[float, float, float, str]:
+    """(median wall, fastest wall, median CPU) seconds of a fresh process running ``cmd``, after one
+    unclocked run (which also writes the bytecode caches); its stdout."""
+    env = {k: v for k, v in {**os.environ, **(env or {})}.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    walls, cpus, out = [], [], ""
     for i in range(repeats + 1):
-        t0 = time.perf_counter()
+        r0, t0 = resource.getrusage(resource.RUSAGE_CHILDREN), time.perf_counter()
         done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120, cwd=ROOT)
+        wall, r1 = time.perf_counter() - t0, resource.getrusage(resource.RUSAGE_CHILDREN)
         if i:
-            walls.append(time.perf_counter() - t0)
+            walls.append(wall)
+            cpus.append(r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime)
         out = done.stdout
-    return statistics.median(walls), min(walls), out
+    return statistics.median(walls), min(walls), statistics.median(cpus), out
 
 
 def bench_startup(rep: Report, quick: bool) -> None:
     sec = "13 startup"
     script = Path(sys.executable).parent / "penalopt"
     cli = [str(script)] if script.is_file() else [sys.executable, "-m", "penalopt_cli.app"]
-    floor, _, _ = _startup_wall([sys.executable, "-c", "pass"])
-    rep.add(sec, "interpreter alone (python -c pass)", f"{floor:.3f} s", note="median of 5: the floor under every row below")
+    floor, _, cpu, _ = _startup_wall([sys.executable, "-c", "pass"])
+    rep.add(sec, "interpreter alone (python -c pass)", f"{floor:.3f} s",
+            note=f"median of 5, CPU {cpu:.3f} s: the floor under every row below")
     probe = ("import sys, penalopt_cli.app; "
              f"print(','.join(m for m in {HEAVY!r} if m in sys.modules) or 'none')")
-    t, fast, heavy = _startup_wall([sys.executable, "-c", probe])
-    rep.add(sec, "import penalopt_cli.app", f"{t:.3f} s", note=f"fastest {fast:.3f} s; heavy libraries loaded: {heavy.strip()}")
+    t, fast, cpu, heavy = _startup_wall([sys.executable, "-c", probe])
+    rep.add(sec, "import penalopt_cli.app", f"{t:.3f} s",
+            note=f"fastest {fast:.3f} s, CPU {cpu:.3f} s; heavy libraries loaded: {heavy.strip()}")
     with tempfile.TemporaryDirectory() as tmp:
         import yaml
 
@@ -670,9 +675,9 @@ def bench_startup(rep: Report, quick: bool) -> None:
             ("penalopt validate, a schema error", cli + ["validate", str(bad)], None),
         ]
         for label, cmd, env in cases:
-            t, fast, _ = _startup_wall(cmd, env)
+            t, fast, cpu, _ = _startup_wall(cmd, env)
             rep.add(sec, label, f"{t:.3f} s", f"≤ {STARTUP_TARGET_S} s", verdict(t <= STARTUP_TARGET_S),
-                    note=f"median of 5 fresh processes, fastest {fast:.3f} s")
+                    note=f"median of 5 fresh processes, fastest {fast:.3f} s; CPU (user + system) {cpu:.3f} s")
 
 
 from benchmarks.cost_model import bench_border, bench_costmodel, bench_mainjob  # noqa: E402
