@@ -473,11 +473,12 @@ def group_statistics(runs: pd.DataFrame) -> pd.DataFrame:
     swept = "axes" in runs
     runs = runs.assign(strategy=runs["strategy"].fillna("border") if "strategy" in runs else "border",
                        variant=runs["variant"] if "variant" in runs else "",
-                       axes=runs["axes"].fillna("") if swept else "")
-    key = ["study", "optimizer", "strategy", "variant", "axes"]
+                       axes=runs["axes"].fillna("") if swept else "",
+                       sweep=runs["sweep"].fillna("") if swept else "")
+    key = ["study", "optimizer", "strategy", "variant", "axes", "sweep"]
     variants = runs[runs["axes"] == ""].groupby(key[:3], sort=False, dropna=False)["variant"].nunique()
     for values, grp in runs.groupby(key, sort=False, dropna=False):
-        study, optimizer, strategy, variant, axes = values
+        study, optimizer, strategy, variant, axes, sweep = values
         sense = grp["sense"].iloc[0]
         if not axes and variants.get((study, optimizer, strategy), 1) > 1:
             # the same study, optimiser and strategy with other settings (e.g. via --set): told apart
@@ -497,8 +498,7 @@ def group_statistics(runs: pd.DataFrame) -> pd.DataFrame:
             "model_calls_median": float(pd.to_numeric(grp["model_calls"], errors="coerce").median()),
         }
         if swept:
-            sweeps = grp["sweep"].dropna()
-            row.update(sweep=sweeps.iloc[0] if not sweeps.empty else None, axes=axes or None)
+            row.update(sweep=sweep or None, axes=axes or None)
         if "reached" in grp:
             reached = grp["reached"].fillna(False).astype(bool)
             to_target = pd.to_numeric(grp["evaluations_to_target"], errors="coerce").dropna()

@@ -136,3 +136,9 @@ def test_mapping_axes_are_named_by_the_keys_that_tell_them_apart():
     assert [cmp.axes_label(v) for v in named.values()] == [
         "optimizer.name=cma, optimizer.popsize=10", "optimizer.name=cma, optimizer.popsize=20", "optimizer.name=ga"]
     assert named["c"]["seed"] == "2"
+
+
+def test_two_sweeps_with_the_same_values_are_told_apart_by_their_names():
+    groups = pd.DataFrame({"axes": ["penalty.slope=10", "penalty.slope=10", "penalty.slope=50", None],
+                           "sweep": ["a", "b", "a", None]})
+    assert cmp.group_names(groups) == ["a: penalty.slope=10", "b: penalty.slope=10", "penalty.slope=50", ""]
