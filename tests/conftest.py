@@ -35,3 +35,35 @@ def pytest_configure(config: pytest.Config) -> None:
 @pytest.fixture(scope="session")
 def configs_dir() -> Path:
     return CONFIGS
+
+
+def study_with(tmp_path: Path, changes: dict, base: str = "ejector-torque.yaml", name: str = "s.yaml") -> Path:
+    """A study file in ``tmp_path``: configs/``base`` with ``changes`` ({"penalty.slope": 50, …}) applied."""
+    import yaml
+
+    data = yaml.safe_load((CONFIGS / base).read_text(encoding="utf-8"))
+    for key, value in changes.items():
+        node = data
+        *head, last = key.split(".")
+        for part in head:
+            node = node[part]
+        node[last] = value
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(data, allow_unicode=True), encoding="utf-8")
+    return path
+
+
+def md_tables(text: str) -> list[list[list[str]]]:
+    """The markdown tables of ``text`` as lists of rows of cells (separator rows dropped)."""
+    tables, current = [], []
+    for line in text.splitlines():
+        if line.startswith("|"):
+            cells = [c.strip() for c in line.strip().strip("|").split("|")]
+            if not all(set(c) <= set(":-") for c in cells):
+                current.append(cells)
+        elif current:
+            tables.append(current)
+            current = []
+    if current:
+        tables.append(current)
+    return tables

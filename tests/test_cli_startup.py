@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import CONFIGS, REPO
+from conftest import REPO, study_with
 
 HEAVY = ("scipy", "pandas", "numba", "cma", "matplotlib", "dask")
 SCRIPT = Path(sys.executable).parent / "penalopt"
@@ -96,32 +96,16 @@ def test_help_and_shell_completion_load_no_heavy_library():
     assert out["heavy"] == [] and not out["numpy"]
 
 
-def _study(tmp_path: Path, **changes) -> Path:
-    """configs/ejector-torque.yaml with ``changes`` (dotted keys) applied."""
-    import yaml
-
-    data = yaml.safe_load((CONFIGS / "ejector-torque.yaml").read_text(encoding="utf-8"))
-    for key, value in changes.items():
-        node = data
-        *path, last = key.split(".")
-        for part in path:
-            node = node[part]
-        node[last] = value
-    path = tmp_path / "study.yaml"
-    path.write_text(yaml.safe_dump(data), encoding="utf-8")
-    return path
-
-
 def test_validate_reports_schema_errors_before_loading_a_mechanism(tmp_path):
     # a schema error: the field and its allowed values, exit 2, nothing heavy imported
-    path = _study(tmp_path, **{"penalty.extension": "linaer"})
+    path = study_with(tmp_path, {"penalty.extension": "linaer"})
     out = _fresh(_run_main(["validate", str(path)]) + "out['numpy'] = 'numpy' in sys.modules\n")
     assert out["code"] == 2
     assert f"{path}: penalty.extension:" in out["stderr"]
     assert "'linear' or 'discontinuous'" in out["stderr"] and "(got 'linaer')" in out["stderr"]
     assert out["heavy"] == [] and not out["numpy"]
     # an unknown mechanism: the registry lists its names without importing the mechanisms
-    path = _study(tmp_path, **{"mechanism.name": "hnut"})
+    path = study_with(tmp_path, {"mechanism.name": "hnut"})
     out = _fresh(_run_main(["validate", str(path)]))
     assert out["code"] == 2 and out["heavy"] == []
     assert f"{path}: mechanism.name: unknown mechanism 'hnut' (did you mean 'hunt'?)" in out["stderr"]
@@ -129,13 +113,13 @@ def test_validate_reports_schema_errors_before_loading_a_mechanism(tmp_path):
 
 
 def test_validate_still_names_an_unknown_optimizer_and_builds_a_good_study(tmp_path):
-    path = _study(tmp_path, **{"optimizer.name": "cmaa"})
+    path = study_with(tmp_path, {"optimizer.name": "cmaa"})
     out = _fresh(_run_main(["validate", str(path)]))
     assert out["code"] == 2
     assert f"{path}: optimizer.name: unknown optimizer 'cmaa' (did you mean 'cma'?)" in out["stderr"]
     assert "available: bfgs, cma, de, es, ga, lbfgsb, simplex" in out["stderr"]
     # a good study: the mechanism and the optimiser named are loaded when the study is built
-    out = _fresh(_run_main(["validate", str(_study(tmp_path))]))
+    out = _fresh(_run_main(["validate", str(study_with(tmp_path, {}))]))
     assert out["code"] == 0 and ": ok (ejector/max_torque" in out["stdout"], out["stderr"]
     assert "numba" in out["heavy"] and "scipy" in out["heavy"]
 

@@ -14,6 +14,8 @@ from penalopt import compare as cmp
 from penalopt.errors import ConfigError, OutputError
 from penalopt.mechanisms import MECHANISMS
 
+from conftest import md_tables
+
 EJECTOR_UNITS = {"x": "cm", "z": "cm", "l": "cm"}
 HUNT_NAMES = ["zc", "LI", "LS", "RB", "RP", "H", "alpha", "beta", "psi", "LC"]
 
@@ -162,20 +164,7 @@ def test_groups_split_by_study_and_optimizer(tmp_path):
 
 
 # -- output formats ---------------------------------------------------------------------
-def _md_tables(text: str) -> list[list[list[str]]]:
-    """The markdown tables of ``text`` as lists of rows of cells (separator rows dropped)."""
-    tables, current = [], []
-    for line in text.splitlines():
-        if line.startswith("|"):
-            cells = [c.strip() for c in line.strip().strip("|").split("|")]
-            if not all(set(c) <= set(":-") for c in cells):
-                current.append(cells)
-        elif current:
-            tables.append(current)
-            current = []
-    if current:
-        tables.append(current)
-    return tables
+_md_tables = md_tables
 
 
 def test_markdown_runs_as_columns_with_groups(seeds):

@@ -20,7 +20,7 @@ from penalopt import compare as cmp
 from penalopt.sweep import load_sweep, read_index_axes, run_sweep
 from penalopt_cli.app import app
 
-from conftest import CONFIGS
+from conftest import CONFIGS, md_tables
 
 SLOPES = [10, 50, 100]
 OPTIMIZERS = [{"name": "simplex", "max_evaluations": 40}, {"name": "cma", "max_evaluations": 40}]
@@ -41,20 +41,6 @@ def sweep(tmp_path_factory):
     return sw
 
 
-def _md_tables(text: str) -> list[list[list[str]]]:
-    """The markdown tables of ``text`` as rows of cells (separator rows dropped)."""
-    tables, current = [], []
-    for line in text.splitlines():
-        if line.startswith("|"):
-            cells = [c.strip() for c in line.strip().strip("|").split("|")]
-            if not all(set(c) <= set(":-") for c in cells):
-                current.append(cells)
-        elif current:
-            tables.append(current)
-            current = []
-    return tables + ([current] if current else [])
-
-
 def test_groups_are_named_by_the_swept_axes(sweep):
     c = cmp.compare([sweep.folder])
     # in the sweep file's order (the axes' cartesian product, first axis outermost)
@@ -71,7 +57,7 @@ def test_groups_are_named_by_the_swept_axes(sweep):
                 == g["axes"]
     # the markdown table of groups shows the same names, and no fingerprint anywhere
     text = cmp.render(c, "markdown")
-    groups = _md_tables(text)[1]
+    groups = md_tables(text)[1]
     assert groups[0][:3] == ["study", "swept axes", "optimizer"]
     assert [row[1] for row in groups[1:]] == expected
     assert "[settings" not in text
@@ -88,7 +74,7 @@ def test_the_cli_prints_the_same_group_names(sweep):
 def test_the_per_run_table_of_24_runs_has_one_row_per_run_and_a_column_per_axis(sweep):
     c = cmp.compare([sweep.folder])
     by_key = {p.key: p.values for p in sweep.points}
-    runs = _md_tables(cmp.render(c, "markdown"))[0]  # auto layout: 24 runs → one row each
+    runs = md_tables(cmp.render(c, "markdown"))[0]  # auto layout: 24 runs → one row each
     header, body = runs[0], runs[1:]
     assert [row[0] for row in body] == list(by_key)  # one row per run, in the index's order
     slope, opt, seed = header.index("penalty.slope"), header.index("optimizer.name"), header.index("seed")

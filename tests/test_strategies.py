@@ -12,14 +12,13 @@ import math
 
 import numpy as np
 import pytest
-import yaml
 from typer.testing import CliRunner
 
 from penalopt.mechanisms.base import AssemblySettings, Mechanism, MechanismResult, Objective, Parameter, Threshold
 from penalopt.penalty import PenalisedObjective, PenaltySettings
 from penalopt.strategies import violation
 from penalopt_cli.app import app
-from conftest import CONFIGS
+from conftest import study_with
 
 EPS = 0.1
 LOWER, UPPER = np.array([-2.0, -2.0]), np.array([2.0, 2.0])
@@ -105,16 +104,7 @@ def test_death_without_a_bound_is_infinite_cost():
 
 
 def _validate(tmp_path, changes: dict) -> tuple[int, str]:
-    data = yaml.safe_load((CONFIGS / "ejector-torque.yaml").read_text())
-    for path, value in changes.items():
-        node = data
-        *head, last = path.split(".")
-        for part in head:
-            node = node[part]
-        node[last] = value
-    study = tmp_path / "s.yaml"
-    study.write_text(yaml.safe_dump(data, allow_unicode=True))
-    res = CliRunner().invoke(app, ["validate", str(study)])
+    res = CliRunner().invoke(app, ["validate", str(study_with(tmp_path, changes))])
     return res.exit_code, res.output
 
 
