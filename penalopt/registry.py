@@ -3,7 +3,10 @@
 A study names what it uses (``mechanism: {name: hunt}``, ``optimizer: {name: ga}``).
 A name resolves, in this order, to
 
-1. a class registered under it inside penalopt (``@MECHANISMS.register``);
+1. a class built into penalopt (``BUILT_IN``: names and ``module:attribute`` strings, the
+   module imported only when the name is first used, so that listing names, completing
+   them in a shell or checking a study file's schema never loads numba or scipy), or one
+   registered under it at run time (``@OPTIMIZERS.register``);
 2. a ``module:attribute`` reference to an importable class (``my_pkg.linkages:FiveBar``);
 3. a class defined in a Python file named beside it (``file: mechanisms/five_bar.py``,
    relative to the study file), the attribute being ``name``;
@@ -27,6 +30,39 @@ from pathlib import Path
 from typing import Callable
 
 from .errors import PenaloptError
+
+
+# The built-in classes of each registry (by its entry-point group): name → "module:attribute".
+BUILT_IN: dict[str, dict[str, str]] = {
+    "penalopt.mechanisms": {
+        "ejector": "penalopt.mechanisms.ejector:PlanarEjector",
+        "hunt": "penalopt.mechanisms.hunt:HuntPlatform",
+        "planar": "penalopt.mechanisms.planar:PlanarLinkage",
+    },
+    "penalopt.optimizers": {
+        "simplex": "penalopt.optimizers.simplex:Simplex",
+        "ga": "penalopt.optimizers.genetic:Genetic",
+        "es": "penalopt.optimizers.evolution:Evolution",
+        "cma": "penalopt.optimizers.cmaes:CMA",
+        "de": "penalopt.optimizers.differential:DifferentialEvolution",
+        "lbfgsb": "penalopt.optimizers.lbfgsb:LBFGSB",
+        "bfgs": "penalopt.optimizers.bfgs:BFGS",
+    },
+}
+
+
+def installed(group: str) -> dict[str, metadata.EntryPoint]:
+    """The installed packages' plug-ins of an entry-point group, by name (none is imported)."""
+    return {ep.name: ep for ep in metadata.entry_points(group=group)}
+
+
+def names(group: str) -> dict[str, str]:
+    """Every name a study can use without a file: built-in and installed plug-ins (name → origin),
+    importing none of them (what shell completion offers)."""
+    out = dict.fromkeys(BUILT_IN.get(group, {}), "penalopt")
+    for name, ep in installed(group).items():
+        out.setdefault(name, f"entry point {ep.value}")
+    return out
 
 
 class PluginError(PenaloptError):
@@ -53,24 +89,41 @@ class Registry(Mapping[str, type]):
         self.group = group
         self._check = check
         self._classes: dict[str, type] = {}
+        self._declared = dict(BUILT_IN.get(group, {}))  # built-in name → "module:attribute", imported on first use
         self._given: dict[str, type] = {}  # classes handed to the Python API directly, by reference
 
-    # -- the mapping of built-in (registered) classes -------------------------------------
+    # -- the mapping of built-in (registered or declared) classes --------------------------
     def __getitem__(self, name: str) -> type:
+        if name not in self._classes and name in self._declared:
+            return self._load_declared(name)
         return self._classes[name]
 
     def __iter__(self) -> Iterator[str]:
-        return iter(self._classes)
+        return iter({**dict.fromkeys(self._declared), **dict.fromkeys(self._classes)})
 
     def __len__(self) -> int:
-        return len(self._classes)
+        return len(self._declared.keys() | self._classes.keys())
+
+    def __contains__(self, name: object) -> bool:  # without importing a declared module
+        return name in self._classes or name in self._declared
+
+    def _load_declared(self, name: str) -> type:
+        module, _, attr = self._declared[name].partition(":")
+        cls = getattr(importlib.import_module(module), attr)  # a built-in: its import errors are bugs, not user errors
+        if getattr(cls, "name", None) != name:
+            raise ValueError(f"{self._declared[name]} is declared as {self.kind} {name!r} "
+                             f"but is named {getattr(cls, 'name', None)!r}")
+        self._classes.setdefault(name, cls)  # importing the module may have registered it already
+        return self._classes[name]
 
     def register(self, cls: type) -> type:
-        """Class decorator: add ``cls`` under its ``name`` attribute; a name is taken once."""
+        """Class decorator: add ``cls`` under its ``name`` attribute; a name is taken once
+        (a declared name by the very class it was declared as)."""
         name = getattr(cls, "name", None)
         if not isinstance(name, str) or not name:
             raise ValueError(f"{cls!r} has no name to register under")
-        if name in self._classes:
+        declared = self._declared.get(name)
+        if name in self._classes or (declared is not None and declared != f"{cls.__module__}:{cls.__qualname__}"):
             raise ValueError(f"{self.kind} {name!r} is registered twice")
         self._classes[name] = cls
         return cls
@@ -83,7 +136,7 @@ class Registry(Mapping[str, type]):
         it could not be imported again (defined in a notebook or inside a function).
         """
         name = getattr(cls, "name", None)
-        if isinstance(name, str) and self._classes.get(name) is cls:
+        if isinstance(name, str) and name in self and self[name] is cls:
             return name
         problems = self._check(cls) if self._check else []
         if problems:
@@ -94,14 +147,11 @@ class Registry(Mapping[str, type]):
 
     # -- plug-ins ---------------------------------------------------------------------------
     def entry_points(self) -> dict[str, metadata.EntryPoint]:
-        return {ep.name: ep for ep in metadata.entry_points(group=self.group)}
+        return installed(self.group)
 
     def available(self) -> dict[str, str]:
-        """Every name a study can use without a file: built-in and installed plug-ins (name → origin)."""
-        out = {name: "penalopt" for name in self._classes}
-        for name, ep in self.entry_points().items():
-            out.setdefault(name, f"entry point {ep.value}")
-        return out
+        """Every name a study can use without a file: built-in, registered and installed plug-ins (name → origin)."""
+        return {**dict.fromkeys(self, "penalopt"), **{k: v for k, v in names(self.group).items() if k not in self}}
 
     def resolve(self, name: str, *, file: str | Path | None = None, base_dir: str | Path | None = None) -> type:
         """The class a study means by ``name`` (and ``file``); PluginError if there is none."""
@@ -109,8 +159,8 @@ class Registry(Mapping[str, type]):
             raise PluginError(f"a {self.kind} name must be a non-empty string")
         if file is not None:
             cls = _load_from_file(Path(file), name, base_dir)
-        elif name in self._classes:
-            return self._classes[name]
+        elif name in self:
+            return self[name]
         elif name in self._given:
             return self._given[name]
         elif ":" in name:

@@ -1,8 +1,12 @@
-"""Mechanism registry: a YAML ``mechanism: {name: …}`` resolves here (or to a plug-in)."""
+"""Mechanism registry: a YAML ``mechanism: {name: …}`` resolves here (or to a plug-in).
+
+The built-in mechanisms are known by name (penalopt.registry.BUILT_IN): their modules (and numba, which compiles
+their kernels) are imported when a study first uses one, not when the registry is read.
+"""
 
 from __future__ import annotations
 
-from ..registry import Registry
+from ..registry import BUILT_IN, Registry
 from .base import (AssemblySettings, Mechanism, MechanismContractError, MechanismOptions, MechanismResult, Objective,
                    Parameter, PluginFault, Threshold, describe_reason, reason_code)
 from .loop import Closure, LoopMechanism
@@ -39,13 +43,15 @@ def check_mechanism(cls: type) -> list[str]:
 MECHANISMS = Registry("mechanism", "penalopt.mechanisms", check=check_mechanism)
 register = MECHANISMS.register
 
-from .ejector import PlanarEjector  # noqa: E402  (registered below, after the registry exists)
-from .hunt import HuntPlatform  # noqa: E402
-from .planar import PlanarLinkage  # noqa: E402
+# the built-in classes are also reached as attributes: penalopt.mechanisms.HuntPlatform
+_BY_CLASS = {ref.partition(":")[2]: name for name, ref in BUILT_IN[MECHANISMS.group].items()}
 
-register(PlanarEjector)
-register(HuntPlatform)
-register(PlanarLinkage)
+
+def __getattr__(attr: str):
+    if attr in _BY_CLASS:
+        return MECHANISMS[_BY_CLASS[attr]]
+    raise AttributeError(f"module {__name__!r} has no attribute {attr!r}")
+
 
 def describe(cls: type[Mechanism]) -> dict:
     """What a study needs to know of a mechanism: parameters, objectives, thresholds, options."""
