@@ -101,7 +101,10 @@ class Problem:
         return (np.asarray(x, float) - self.lower) / self.span
 
     def from_unit(self, z: np.ndarray) -> np.ndarray:
-        return self.lower + np.asarray(z, float) * self.span
+        z = np.asarray(z, float)
+        x = self.lower + z * self.span
+        # lower + 1·span can round one ulp past upper: a point of [0, 1] stays in the box
+        return np.where((z >= 0.0) & (z <= 1.0), np.clip(x, self.lower, self.upper), x)
 
     def remaining_evaluations(self) -> int | None:
         if self.termination.max_evaluations is None:

@@ -9,7 +9,9 @@ objective as one batch:
 - ``central``: z and z ± h·e_i, 2n + 1 designs, g_i = (f_i⁺ − f_i⁻)/(2h).
 
 Where the box is enforced (L-BFGS-B with ``bounds: true``) a forward step that
-would leave [0, 1] is taken backwards instead. The penalised objective is
+would leave [0, 1] is taken backwards instead, and a central pair that would
+leave it becomes the one-sided three-point stencil z, z ∓ h, z ∓ 2h,
+g_i = ∓(3f_0 − 4f_i^1 + f_i^2)/(2h), second order like the central one. The penalised objective is
 continuous but has kinks at the border (the slope changes from the
 objective's to the penalty's) and the bisection leaves a jitter of about
 s·bisection_tol there, so h should stay well above bisection_tol.
@@ -44,24 +46,33 @@ class _Stop(Exception):
 
 
 def stencil(z: np.ndarray, h: float, scheme: str, keep_inside: bool) -> tuple[np.ndarray, np.ndarray]:
-    """The designs of one gradient (rows, z first) and the signed step of each coordinate."""
+    """The designs of one gradient (rows, z first) and the signed offsets along each coordinate:
+    one row of them for ``forward``, two (the first and the second half of the stencil) for ``central``."""
     n = z.size
-    step = np.full(n, h)
-    if keep_inside:
-        step = np.where(z + h > 1.0, -h, step)
     eye = np.eye(n)
     if scheme == "forward":
-        rows = np.vstack([z, z + step[:, None] * eye])
-    else:
-        rows = np.vstack([z, z + h * eye, z - h * eye])
-    return rows, step
+        step = np.full(n, h)
+        if keep_inside:
+            step = np.where(z + h > 1.0, -h, step)
+        return np.vstack([z, z + step[:, None] * eye]), step
+    near, far = np.full(n, h), np.full(n, -h)
+    if keep_inside:  # one-sided (z, z ∓ h, z ∓ 2h) where z ± h would leave [0, 1]
+        up = z + h > 1.0
+        down = ~up & (z - h < 0.0)
+        near = np.where(up, -h, near)
+        far = np.where(up, -2.0 * h, np.where(down, 2.0 * h, far))
+    return np.vstack([z, z + near[:, None] * eye, z + far[:, None] * eye]), np.vstack([near, far])
 
 
 def gradient(costs: np.ndarray, step: np.ndarray, scheme: str) -> np.ndarray:
-    n = step.size
+    n = step.shape[-1]
     if scheme == "forward":
         return (costs[1 : n + 1] - costs[0]) / step
-    return (costs[1 : n + 1] - costs[n + 1 :]) / (2.0 * step)
+    # the derivative at 0 of the parabola through (0, f_0), (a, f_a), (b, f_b): the central
+    # difference for b = −a, the one-sided three-point formula for b = 2a
+    a, b = step
+    return (-(a + b) / (a * b) * costs[0] + b / (a * (b - a)) * costs[1 : n + 1]
+            - a / (b * (b - a)) * costs[n + 1 :])
 
 
 def run_quasi_newton(problem: Problem, options: GradientOptions, method: str, method_options: dict[str, Any],
