@@ -486,3 +486,263 @@ def test_quasi_newton_restarts_start_from_the_best_and_follow_restart_tol(monkey
         assert len(runs) == 2
     if restarts == 4 and restart_tol == 0.0:
         assert len(runs) >= 3  # the valley leaves room: restarts gain
+
+
+# -- de ------------------------------------------------------------------------------------
+def de_generations(rec, cost, lower=LOWER, upper=UPPER):
+    """Replay scipy's deferred bookkeeping on the recorded batches, in unit coordinates.
+
+    scipy: the initial population is the first batch; the best member is swapped to index 0; each
+    generation's batch holds trial k for member k, which takes its place if its cost is no worse,
+    and the best is swapped to index 0 again. Yields (population, costs, trials) per generation."""
+    pop, e = unit(rec.batches[0], lower, upper), cost(rec.batches[0])
+
+    def promote(pop, e):
+        i = int(np.argmin(e))
+        pop[[0, i]], e[[0, i]] = pop[[i, 0]], e[[i, 0]]
+
+    promote(pop, e)
+    for b in rec.batches[1:]:
+        trials, te = unit(b, lower, upper), cost(b)
+        yield pop.copy(), e.copy(), trials
+        better = te <= e
+        pop, e = np.where(better[:, None], trials, pop), np.where(better, te, e)
+        promote(pop, e)
+
+
+TIE = 1e-10  # unit coordinates: scipy's rescaling and ours move a value by a few ulps, no more
+
+
+def mutated(pop, trials):
+    """Which coordinates of each trial came from the mutant (differ from the member they replace)."""
+    return np.abs(trials - pop) > TIE
+
+
+def pair_differences(pop):
+    a, b = np.array([(i, j) for i in range(len(pop)) for j in range(len(pop)) if i != j]).T
+    return a, b, pop[a] - pop[b]
+
+
+def explained(pop, trials, base, F):
+    """For each trial k: is there a pair a ≠ b (both ≠ k) such that every mutated coordinate equals
+    base + F·(pop[a] − pop[b]), or that value left [0, 1] (scipy then draws it anew), with one
+    equality at least? base is (n,) for the best member or (S, n) for a per-trial base. A trial
+    whose every mutated coordinate was drawn anew is not explained."""
+    a, b, d = pair_differences(pop)
+    m = mutated(pop, trials)
+    base = np.broadcast_to(base, trials.shape)
+    out = np.zeros(len(trials), bool)
+    for k in range(len(trials)):
+        guess = base[k] + F * d
+        hit = (np.abs(guess - trials[k]) < TIE) & m[k]
+        ok = hit | (guess < 0) | (guess > 1) | ~m[k]
+        out[k] = np.any(ok.all(axis=1) & hit.any(axis=1) & (a != k) & (b != k))
+    return out
+
+
+def recover_F(pop, trials):
+    """The F of a best1 generation: the ratio (trial − best)/(pop[a] − pop[b]) shared by most trials."""
+    _, _, d = pair_differences(pop)
+    m = mutated(pop, trials)
+    j = np.argmax(m, axis=1)  # one mutated coordinate per trial
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratios = (trials[np.arange(len(trials)), j][:, None] - pop[0, j][:, None]) / d[:, j].T
+    keys = np.round(ratios, 9)
+    valid = np.isfinite(ratios) & (ratios > 0)  # F > 0: (a, b) and (b, a) give ±F
+    per_trial = np.concatenate([np.unique(keys[k][valid[k]]) for k in range(len(trials))])
+    values, counts = np.unique(per_trial, return_counts=True)
+    mode = values[np.argmax(counts)]
+    return float(np.median(ratios[valid & (keys == mode)]))
+
+
+@pytest.mark.parametrize("popsize, init, expected", [
+    (1, "latinhypercube", 5),   # scipy: at least 5 members (best2bin needs them)
+    (4, "latinhypercube", 12),  # popsize × n
+    (4, "halton", 12),
+    (4, "random", 12),
+    (4, "sobol", 16),           # Sobol' needs 2^m points: the next power of two
+    (6, "sobol", 32),
+])
+def test_de_popsize_and_init_set_every_batch(popsize, init, expected):
+    _, _, rec = run("de", bowl(0.3), Termination(max_generations=4), popsize=popsize, init=init)
+    assert [len(b) for b in rec.batches] == [expected] * 5  # the initial population, then 4 generations
+    assert inside(rec)
+
+
+def _strata(values, k):
+    return sorted(np.floor(values * k).astype(int).tolist()) == list(range(k))
+
+
+def test_de_init_is_the_documented_design():
+    """The first batch (16 members, n = 2, no start point) has the defining property of each design:
+    Latin hypercube: one member per sixteenth of each coordinate; Sobol': a (0, 4, 2)-net, one
+    member in each box of 1/4 × 1/4 (and 1/2 × 1/8, 1/8 × 1/2); Halton: base 2 in coordinate 0
+    (sixteenths), base 3 in coordinate 1 (its first 9 points in distinct ninths); random: none."""
+    lower, upper = np.zeros(2), np.ones(2)
+    first = {}
+    for init in ("latinhypercube", "sobol", "halton", "random"):
+        _, _, rec = run("de", lambda x: np.sum((x - 0.3) ** 2, axis=1), Termination(max_generations=1),
+                        x0=np.full(2, 0.5), lower=lower, upper=upper, popsize=8, init=init, include_start=False)
+        first[init] = rec.batches[0]
+        assert len(first[init]) == 16
+
+    def net(z, kx, ky):
+        cells = np.floor(z[:, 0] * kx).astype(int) * ky + np.floor(z[:, 1] * ky).astype(int)
+        return sorted(cells.tolist()) == list(range(kx * ky))
+
+    lhs, sob, hal, rnd = first["latinhypercube"], first["sobol"], first["halton"], first["random"]
+    assert _strata(lhs[:, 0], 16) and _strata(lhs[:, 1], 16)
+    assert all(net(sob, kx, 16 // kx) for kx in (1, 2, 4, 8, 16))
+    assert _strata(hal[:, 0], 16) and _strata(hal[:9, 1], 9)
+    # 16 uniform points fill 16 strata with probability 16!/16^16 ≈ 1e-6
+    assert not _strata(rnd[:, 0], 16) and not _strata(rnd[:, 1], 16)
+
+
+def test_de_include_start_is_the_first_member():
+    x0 = design(np.array([0.8, 0.7, 0.75]))
+    _, _, on = run("de", bowl(0.3), Termination(max_generations=1), x0=x0, include_start=True)
+    _, _, off = run("de", bowl(0.3), Termination(max_generations=1), x0=x0, include_start=False)
+    np.testing.assert_allclose(unit(on.batches[0][0]), unit(x0), rtol=0, atol=TIE)
+    assert np.min(np.max(np.abs(unit(off.batches[0]) - unit(x0)), axis=1)) > 1e-3
+
+
+@pytest.mark.parametrize("recombination", [0.0, 0.3, 0.7, 1.0])
+def test_de_recombination_is_the_binomial_crossover_rate(recombination):
+    """best1bin: each coordinate comes from the mutant with probability CR, one chosen coordinate
+    always; so a trial keeps its member's value at a coordinate with probability (1 − CR)(n − 1)/n."""
+    n = 3
+    _, _, rec = run("de", bowl(0.3), Termination(max_generations=8), popsize=20, recombination=recombination,
+                    mutation=0.6, strategy="best1bin")
+    kept = [~mutated(pop, trials) for pop, _, trials in de_generations(rec, bowl(0.3))]
+    share, count = np.mean(kept), np.size(kept)
+    p = (1 - recombination) * (n - 1) / n
+    sd = np.sqrt(max(p * (1 - p), 1e-4) / count)  # binomial share over 8·60·3 coordinates
+    assert abs(share - p) < 5 * sd + 1e-12, (share, p)
+    assert all(m.any(axis=1).all() for m in (~np.array(kept)))  # the forced coordinate: never a copy
+
+
+@pytest.mark.parametrize("mutation", [0.4, 0.85, [0.3, 0.9]])
+def test_de_mutation_is_the_difference_weight(mutation):
+    """best1bin: the mutant is best + F·(pop[a] − pop[b]). With a fixed F every trial is explained
+    by that F; dithering draws one F per generation, uniformly in [min, max)."""
+    _, _, rec = run("de", bowl(0.3), Termination(max_generations=30), popsize=8, recombination=1.0, mutation=mutation,
+                    strategy="best1bin", tol=0.0, seed=5)
+    assert len(rec.batches) == 31
+    Fs = []
+    for pop, _, trials in de_generations(rec, bowl(0.3)):
+        F = recover_F(pop, trials)
+        # all but the trials whose every coordinate left [0, 1] (a few at most: F·|a − b| is small)
+        assert np.mean(explained(pop, trials, pop[0], F)) >= 0.9
+        Fs.append(F)
+    if isinstance(mutation, float):
+        np.testing.assert_allclose(Fs, mutation, rtol=0, atol=1e-8)
+    else:
+        lo, hi = mutation
+        assert lo <= min(Fs) and max(Fs) < hi
+        # uniform on [lo, hi): mean (lo + hi)/2, standard error (hi − lo)/sqrt(12·30)
+        assert abs(np.mean(Fs) - (lo + hi) / 2) < 5 * (hi - lo) / np.sqrt(12 * len(Fs))
+        assert np.std(Fs) > 0.5 * (hi - lo) / np.sqrt(12)
+
+
+@pytest.mark.parametrize("strategy", ["best1bin", "best1exp", "rand1bin", "rand1exp"])
+def test_de_strategy_sets_base_vector_and_crossover(strategy):
+    """best…: mutants around the best member; rand…: around a random one. …bin: each coordinate
+    from the mutant with probability CR (one always), 1 + (n − 1)·CR on average; …exp: a cyclic run
+    of coordinates from a random start, of length m with P(length ≥ m) = CR^(m−1)."""
+    n, cr, F = 5, 0.5, 0.6
+    lower, upper = np.zeros(n), np.ones(n)
+    cost = lambda x: np.sum((x - 0.3) ** 2, axis=1)  # noqa: E731
+    _, _, rec = run("de", cost, Termination(max_generations=6), x0=np.full(n, 0.5), lower=lower, upper=upper,
+                    popsize=4, recombination=cr, mutation=F, strategy=strategy)
+    from_best, lengths, contiguous = [], [], []
+    for pop, _, trials in de_generations(rec, cost, lower, upper):
+        from_best.append(explained(pop, trials, pop[0], F))
+        if strategy.startswith("rand"):  # some member is the base: every trial explained by one
+            by_member = [explained(pop, trials, pop[r], F) & (np.arange(len(pop)) != r) for r in range(len(pop))]
+            assert np.mean(np.any(by_member, axis=0)) >= 0.9
+        for m in mutated(pop, trials):
+            lengths.append(m.sum())
+            # a cyclic run: the mask changes value at most twice going round
+            contiguous.append(np.count_nonzero(m != np.roll(m, 1)) <= 2)
+    share_best = np.mean(from_best)
+    # explained unless every mutated coordinate was drawn anew (rare: the bowl keeps members central)
+    if strategy.startswith("best"):
+        assert share_best >= 0.9
+    else:
+        assert share_best < 0.15  # the best member is the base of 1/(S − 1) of them (S = 20)
+    exp = strategy.endswith("exp")
+    mean = (1 - cr**n) / (1 - cr) if exp else 1 + (n - 1) * cr
+    var = (sum((2 * m - 1) * cr ** (m - 1) for m in range(1, n + 1)) - mean**2) if exp else (n - 1) * cr * (1 - cr)
+    assert abs(np.mean(lengths) - mean) < 5 * np.sqrt(var / len(lengths)), (np.mean(lengths), mean)
+    if exp:
+        assert all(contiguous)
+    else:
+        assert not all(contiguous)
+
+
+@pytest.mark.parametrize("tol, atol", [(0.05, 0.0), (1e-4, 0.0), (0.0, 1e-3)])
+def test_de_tol_and_atol_are_scipys_convergence_test(tol, atol):
+    """scipy stops after the first generation whose population costs have
+    std ≤ atol + tol·|mean| (the initial population is not tested)."""
+    cost = lambda x: bowl(0.3)(x) + 1.0  # noqa: E731  (a mean away from 0, for the relative test)
+    _, out, rec = run("de", cost, Termination(max_generations=2000), popsize=6, tol=tol, atol=atol)
+    assert out.stop_reason == "converged"
+    met = []
+    for _, e, _ in itertools.islice(de_generations(rec, cost), 1, None):
+        met.append(np.std(e) <= atol + tol * abs(np.mean(e)))
+    # the population after the last generation: replay one more step
+    gens = list(de_generations(rec, cost))
+    pop, e, trials = gens[-1]
+    te = cost(rec.batches[-1])
+    e = np.where(te <= e, te, e)
+    met.append(np.std(e) <= atol + tol * abs(np.mean(e)))
+    assert met[-1] and not any(met[:-1]), met
+    assert len(met) >= 3
+
+
+def test_de_polish_is_ours_and_scipys_is_off():
+    term = Termination(max_generations=5)
+    p0, out0, rec0 = run("de", bowl(0.3), term, popsize=5)
+    assert {len(b) for b in rec0.batches} == {15}  # no single-design L-BFGS-B calls after the last generation
+    assert "polish" not in out0.stop_reason
+    p1, out1, rec1 = run("de", bowl(0.3), term, popsize=5, polish=True, polish_evaluations=40, polish_step=0.05)
+    assert out1.stop_reason == "max_generations+polish:max_evaluations"
+    n0 = p0.n_evaluations
+    np.testing.assert_array_equal(rec1.designs[:n0], rec0.designs)  # the main run is unchanged
+    assert p1.n_evaluations - n0 == 40
+    polish = unit(rec1.designs[n0:])
+    best = unit(rec0.designs[np.argmin(bowl(0.3)(rec0.designs))])
+    np.testing.assert_allclose(polish[0], best, rtol=0, atol=1e-12)  # Nelder–Mead from the best design,
+    np.testing.assert_allclose(np.abs(polish[1:4] - polish[0]), 0.05 * np.eye(3), rtol=0, atol=1e-12)  # edge polish_step
+    assert p1.best_cost <= p0.best_cost
+
+
+# -- from the study file -------------------------------------------------------------------
+@pytest.mark.parametrize("name, overrides, size", [
+    ("cma", ["optimizer.popsize=9", "optimizer.sigma0=0.3", "optimizer.bounds=transform"], 9),
+    ("de", ["optimizer.popsize=3", "optimizer.init=sobol", "optimizer.include_start=false"], 16),  # 3·3 → 2^4
+    ("lbfgsb", ["optimizer.fd_step=1e-3", "optimizer.fd_scheme=central"], 7),
+    ("bfgs", ["optimizer.fd_step=2e-4"], 4),
+])
+def test_study_overrides_reach_the_optimizer_and_its_box(name, overrides, size):
+    """``--set`` overrides of a shipped study reach the options, and the parameters' bounds (here
+    moved) are the box the optimiser keeps to; a cheap cost stands in for the ejector."""
+    box = ["parameters.x.lower=-4", "parameters.x.upper=1", "parameters.l.lower=8"]
+    study = build_study(load_study(CONFIGS / f"ejector-torque-{name}.yaml", overrides + box), file="x")
+    lower, upper = study.lower, study.upper
+    np.testing.assert_array_equal(lower, [-4.0, 0.0, 8.0])
+    np.testing.assert_array_equal(upper, [1.0, 20.0, 20.0])
+    c = np.array([-0.3, 0.4, 1.2])  # outside the box in x and l: the box's faces are where it ends
+    cost = bowl(c, lower, upper)
+    rec = Recorder(cost)
+    p = Problem(rec, lower, upper, study.x0, Termination(max_evaluations=300))
+    study.optimizer_class(study.optimizer_options).run(p, np.random.default_rng(study.spec.seed))
+    assert len(rec.batches[0]) == size
+    if name != "bfgs":  # the bounded ones keep to the study's box
+        assert inside(rec, lower, upper)
+    else:
+        assert not inside(rec, lower, upper)
+    if name in ("lbfgsb", "bfgs"):
+        h = study.optimizer_options.fd_step
+        u = unit(rec.batches[0], lower, upper)
+        np.testing.assert_allclose(np.abs(u[1:4] - u[0]), h * np.eye(3), rtol=0, atol=1e-12)
