@@ -366,6 +366,21 @@ def test_quasi_newton_stencil_is_the_documented_one_at_fd_step(name, scheme, fd_
         assert (at_bound > 0) == (c != 0.3)  # the optimum outside the box puts L-BFGS-B on its faces
 
 
+def test_central_stencil_at_the_box_is_second_order():
+    """The one-sided three-point formula that replaces a central pair at a bound is exact, as the
+    central one is, for a quadratic: at the lower and the upper bound and just inside them."""
+    from penalopt.optimizers.gradient import gradient, stencil
+
+    z = np.array([0.0, 1.0, 0.99995, 0.00004, 0.5])
+    w = np.array([1.0, -2.0, 3.0, 0.5, 4.0])
+    f = lambda Z: np.sum(w * (Z - 0.3) ** 2, axis=1) + 0.7 * Z[:, 0] * Z[:, 1]  # noqa: E731
+    exact = 2 * w * (z - 0.3) + 0.7 * np.array([z[1], z[0], 0, 0, 0])
+    rows, step = stencil(z, 1e-4, "central", keep_inside=True)
+    assert rows.shape == (11, 5) and np.all((rows >= 0) & (rows <= 1))
+    # exact for a quadratic up to rounding: eps·|f|/h ≈ 1e-11
+    np.testing.assert_allclose(gradient(f(rows), step, "central"), exact, rtol=0, atol=1e-9)
+
+
 @pytest.mark.parametrize("scheme", ["forward", "central"])
 @pytest.mark.parametrize("shift", [0.0, -0.21])
 def test_lbfgsb_keeps_to_the_study_box_and_bfgs_does_not(scheme, shift):
@@ -390,21 +405,25 @@ def test_lbfgsb_keeps_to_the_study_box_and_bfgs_does_not(scheme, shift):
 
 
 @pytest.mark.parametrize("name", QN)
-@pytest.mark.parametrize("gtol", [1e-1, 1e-4])  # above the forward difference's noise at h = 1e-7
-def test_quasi_newton_gtol_stops_at_the_first_small_gradient(monkeypatch, name, gtol):
+def test_quasi_newton_gtol_stops_at_the_first_small_gradient(monkeypatch, name):
     """scipy's rule: stop at the first iterate (the start included) whose projected gradient
-    (L-BFGS-B) or gradient (BFGS) has its largest component ≤ gtol. ftol 0 leaves gtol alone."""
+    (L-BFGS-B) or gradient (BFGS) has its largest component ≤ gtol. ftol 0 leaves gtol alone.
+    Rosenbrock's valley takes either method through many iterates between the two gtol."""
     options = {"ftol": 0.0} if name == "lbfgsb" else {}
-    p, out, rec, runs = run_spied(monkeypatch, name, ill_bowl, Termination(max_evaluations=20000), gtol=gtol,
-                                  fd_scheme="forward", fd_step=1e-7, **options)
-    assert len(runs) == 1 and out.stop_reason == "converged"
-    points = [runs[0]["x0"]] + runs[0]["iterates"]
-    # the gradient scipy tested is this forward difference of the batch (recomputed here from the
-    # rounded designs: a relative change below 1e-8, far from deciding any comparison below)
-    norms = [np.max(np.abs(projected(fd_gradient_at(rec, z), z, name == "lbfgsb"))) for z in points]
-    assert norms[-1] <= gtol and all(n > gtol for n in norms[:-1]), norms
-    assert len(points) >= 2  # at least one iteration before the stop
-    assert ("PROJECTED GRADIENT" if name == "lbfgsb" else "terminated successfully") in runs[0]["message"]
+    used = {}
+    for gtol in (1e-1, 1e-2):  # above the forward difference's noise at h = 1e-7
+        p, out, rec, runs = run_spied(monkeypatch, name, rosen, Termination(max_evaluations=20000), gtol=gtol,
+                                      fd_scheme="forward", fd_step=1e-7, x0=design(np.array([0.2, 0.75, 0.3])),
+                                      **options)
+        assert len(runs) == 1 and out.stop_reason == "converged"
+        assert ("PROJECTED GRADIENT" if name == "lbfgsb" else "terminated successfully") in runs[0]["message"]
+        points = [runs[0]["x0"]] + runs[0]["iterates"]
+        # the gradient scipy tested is this forward difference of the batch (recomputed here from the
+        # rounded designs: a relative change below 1e-6, far from deciding any comparison below)
+        norms = [np.max(np.abs(projected(fd_gradient_at(rec, z), z, name == "lbfgsb"))) for z in points]
+        assert norms[-1] <= gtol and all(n > gtol for n in norms[:-1]), norms
+        used[gtol] = p.n_evaluations
+    assert used[1e-1] < used[1e-2]
 
 
 def test_lbfgsb_ftol_stops_at_the_first_small_reduction(monkeypatch):
