@@ -43,10 +43,10 @@ def bowl(c, lower=LOWER, upper=UPPER):
     return lambda x: np.sum((unit(x, lower, upper) - c) ** 2, axis=1)
 
 
-def run(name, cost, termination, x0=CENTRE, lower=LOWER, upper=UPPER, seed=4, on_iteration=None, **options):
+def run(name, cost, termination, x0=CENTRE, lower=LOWER, upper=UPPER, seed=4, **options):
     cls = OPTIMIZERS[name]
     rec = Recorder(cost)
-    p = Problem(rec, lower, upper, x0, termination, on_iteration=on_iteration)
+    p = Problem(rec, lower, upper, x0, termination)
     out = cls(cls.Options(**options)).run(p, np.random.default_rng(seed))
     return p, out, rec
 
@@ -210,8 +210,10 @@ def test_cma_tolfun_and_tolx_are_pycma_stopping_tests():
     generation where both hold."""
     lam = 7  # pycma's default for n = 3
     window = math.floor(10 + 30 * 3 / lam)
+    used = {}
     for tolfun in (1e-3, 1e-6):
-        _, out, rec = run("cma", bowl(0.3), Termination(max_evaluations=50000), tolfun=tolfun, tolx=0.0)
+        p, out, rec = run("cma", bowl(0.3), Termination(max_evaluations=50000), tolfun=tolfun, tolx=0.0)
+        used[tolfun] = p.n_evaluations
         assert "tolfun" in out.extra["runs"][0]["stop"]
         costs = [bowl(0.3)(b) for b in rec.batches]
         best = [c.min() for c in costs]
@@ -220,17 +222,18 @@ def test_cma_tolfun_and_tolx_are_pycma_stopping_tests():
             return np.ptp(costs[g]) < tolfun and np.ptp(best[max(0, g - window + 1):g + 1]) < tolfun
 
         assert met(len(costs) - 1) and not any(met(g) for g in range(len(costs) - 1))
-    n_loose = run("cma", bowl(0.3), Termination(max_evaluations=50000), tolfun=1e-3, tolx=0.0)[0].n_evaluations
-    n_tight = run("cma", bowl(0.3), Termination(max_evaluations=50000), tolfun=1e-6, tolx=0.0)[0].n_evaluations
-    assert n_loose < n_tight
-    # tolx: every coordinate's step below tolx (unit coordinates): the last generation's spread
-    # is of that order; 7 samples per coordinate, the χ² band's upper end
+    assert used[1e-3] < used[1e-6]
+    # tolx: pycma stops once σ·max(p_c, √C_ii) < tolx in every coordinate (unit coordinates), so
+    # the last generation's spread per coordinate (7 samples about their mean: 6 degrees of
+    # freedom) lies below tolx times the χ² band's upper end
     for tolx in (1e-2, 1e-4):
         _, out, rec = run("cma", bowl(0.3), Termination(max_evaluations=50000), tolfun=0.0, tolx=tolx)
         assert "tolx" in out.extra["runs"][0]["stop"]
         spread = np.sqrt(np.mean((unit(rec.batches[-1]) - unit(rec.batches[-1]).mean(axis=0)) ** 2, axis=0))
         assert np.all(spread < tolx * chi_band(6)[1])
-        assert np.any(spread > tolx / 100)  # stopped near tolx, not far below it
+        # and it stopped as σ crossed tolx, not long after: σ changes by a small factor per
+        # generation, and the band's lower end for 6 degrees of freedom is 0.07
+        assert np.any(spread > tolx / 100)
 
 
 def test_cma_active_reaches_pycma(monkeypatch):
@@ -281,15 +284,15 @@ class MinimizeSpy:
         real = module.minimize
 
         def spy(fun, x0, callback=None, **kwargs):
-            run = {"x0": np.array(x0, copy=True), "batches_before": len(rec.batches), "iterates": []}
-            self.runs.append(run)
+            record = {"x0": np.array(x0, copy=True), "batches_before": len(rec.batches), "iterates": []}
+            self.runs.append(record)
 
             def cb(intermediate_result):
-                run["iterates"].append(np.array(intermediate_result.x, copy=True))
+                record["iterates"].append(np.array(intermediate_result.x, copy=True))
                 return callback(intermediate_result)
 
             out = real(fun, x0, callback=cb, **kwargs)
-            run["message"] = str(out.message)
+            record["message"] = str(out.message)
             return out
 
         monkeypatch.setattr(module, "minimize", spy)
@@ -300,7 +303,7 @@ def fd_gradient_at(rec, z):
     computed from the batch's own designs and costs."""
     for b in rec.batches:
         u = unit(b)
-        if np.array_equal(u[0], z) or np.allclose(u[0], z, rtol=0, atol=1e-15):
+        if np.allclose(u[0], z, rtol=0, atol=1e-13):  # the design's rounding; stencil rows are ≥ h apart
             c = rec.cost(b)
             steps = np.diag(u[1:] - u[0])
             return (c[1:] - c[0]) / steps
@@ -493,14 +496,11 @@ def test_quasi_newton_restarts_start_from_the_best_and_follow_restart_tol(monkey
         if seen is not None:  # a restart: from the best design so far, exactly
             np.testing.assert_allclose(r["x0"], unit(seen[np.argmin(rosen(seen))]), rtol=0, atol=1e-15)
     best_before.append(p.best_cost)
-    for k in range(1, len(runs) + 1):
-        # run k − 1 … was followed by a restart iff restarts remain and (k = 1 or its gain was large enough)
-        if k == len(runs):
-            gain = best_before[k - 1] - best_before[k]
-            assert k - 1 == restarts or (k > 1 and gain <= restart_tol * max(1.0, abs(best_before[k - 1])))
-        elif k > 1:
-            gain = best_before[k - 1] - best_before[k]
-            assert gain > restart_tol * max(1.0, abs(best_before[k - 1]))
+    for j in range(len(runs)):
+        # run j is followed by another iff restarts remain and (j = 0, or run j gained enough)
+        gain = best_before[j] - best_before[j + 1]
+        enough = j == 0 or gain > restart_tol * max(1.0, abs(best_before[j]))
+        assert (j + 1 < len(runs)) == (j < restarts and enough), j
     if restart_tol == 1e9:
         assert len(runs) == 2
     if restarts == 4 and restart_tol == 0.0:
