@@ -1,0 +1,394 @@
+"""The engine's compiled continuation, one copy per mechanism (see build.py).
+
+This file is a template: ``build.compile_mechanism`` copies it, under a name derived from the
+mechanism's functions, and loads the copy with the mechanism's compiled functions bound to the
+``user_*`` names before the module body runs, so that numba compiles them into the kernel
+(globals are compile-time constants to numba) and its disk cache keys the result to that
+file. The template is never imported as it stands.
+
+Per design, over the configuration tree in breadth-first order: the initial guess at the
+root, the predictor from the parent elsewhere (eq. 8: v ≈ v_parent + B_vu Δu,
+B_vu = −J_v⁻¹ J_u), Newton–Raphson on h / scale (eq. 11: v ← v − J_v⁻¹ h, converged when
+max |h / scale| ≤ tol after fewer than iter_max updates), the conditioning test, the checks
+(margins, ≥ 0 passes), the first failure in tree order and the objective's reductions. No
+exceptions: a non-finite number fails the test that reads it.
+"""
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+# the engine's option slots in the settings array S (float64, built by EngineMechanism)
+S_ITER_MAX, S_TOL, S_MODE, S_EPS, S_NEED_VALUE, S_FD_STEP = 0, 1, 2, 3, 4, 5
+PARTITIONED, SCALED, GLOBAL = 0, 1, 2
+# failure codes per design; a check j fails with CHECK + j
+OK, NON_FINITE, CONSTRAINT, NR, CONDITIONING, CHECK = 0, 1, 2, 3, 4, 5
+# reducers of the per-configuration quantities
+SUM, MEAN, MIN, MAX = 0, 1, 2, 3
+
+_JIT = dict(cache=True, nogil=True, error_model="numpy")  # no fastmath: NaN and inf must keep their meaning
+
+
+@njit(**_JIT)
+def _fd_jac_v(p, u, v, c, out):  # pragma: no cover - compiled
+    """∂h/∂v by central differences, step 6e-6·max(1, |v_j|) (about the cube root of ε)."""
+    m = v.size
+    hp = np.empty(m)
+    hm = np.empty(m)
+    x = v.copy()
+    for j in range(m):
+        step = 6e-6 * max(1.0, abs(v[j]))
+        x[j] = v[j] + step
+        user_residual(p, u, x, c, hp)  # noqa: F821
+        x[j] = v[j] - step
+        user_residual(p, u, x, c, hm)  # noqa: F821
+        x[j] = v[j]
+        for r in range(m):
+            out[r, j] = (hp[r] - hm[r]) / (2.0 * step)
+
+
+@njit(**_JIT)
+def _fd_jac_u(p, u, v, c, out):  # pragma: no cover - compiled
+    """∂h/∂u by central differences, the same step rule."""
+    m, k = out.shape
+    hp = np.empty(m)
+    hm = np.empty(m)
+    x = u.copy()
+    for j in range(k):
+        step = 6e-6 * max(1.0, abs(u[j]))
+        x[j] = u[j] + step
+        user_residual(p, x, v, c, hp)  # noqa: F821
+        x[j] = u[j] - step
+        user_residual(p, x, v, c, hm)  # noqa: F821
+        x[j] = u[j]
+        for r in range(m):
+            out[r, j] = (hp[r] - hm[r]) / (2.0 * step)
+
+
+@njit(**_JIT)
+def _unit_scale(p, c, out):  # pragma: no cover - compiled
+    out[:] = 1.0
+
+
+@njit(**_JIT)
+def _nothing(p, c, out):  # pragma: no cover - compiled
+    pass
+
+
+@njit(**_JIT)
+def _no_checks(p, u, v, jv, ju, c, out):  # pragma: no cover - compiled
+    pass
+
+
+initial_guess = user_initial_guess  # noqa: F821
+residual = user_residual  # noqa: F821
+quantities = user_quantities  # noqa: F821
+values = user_values  # noqa: F821
+jac_v = user_jac_v if user_jac_v is not None else _fd_jac_v  # noqa: F821
+jac_u = user_jac_u if user_jac_u is not None else _fd_jac_u  # noqa: F821
+residual_scale = user_residual_scale if user_residual_scale is not None else _unit_scale  # noqa: F821
+checks = user_checks if user_checks is not None else _no_checks  # noqa: F821
+constraints = user_constraints if user_constraints is not None else _nothing  # noqa: F821
+
+
+@njit(**_JIT)
+def solve(a, b, x, w, r):  # pragma: no cover - compiled
+    """x = a⁻¹ b by Gaussian elimination with partial pivoting (w, r: work arrays); False where a
+    is singular (a zero or non-finite pivot) or x is not finite."""
+    m = b.size
+    w[:, :] = a
+    r[:] = b
+    for col in range(m):
+        piv = col
+        for i in range(col + 1, m):
+            if abs(w[i, col]) > abs(w[piv, col]):
+                piv = i
+        if w[piv, col] == 0.0 or not math.isfinite(w[piv, col]):
+            return False
+        if piv != col:
+            for q in range(m):
+                w[col, q], w[piv, q] = w[piv, q], w[col, q]
+            r[col], r[piv] = r[piv], r[col]
+        for i in range(col + 1, m):
+            f = w[i, col] / w[col, col]
+            for q in range(col, m):
+                w[i, q] -= f * w[col, q]
+            r[i] -= f * r[col]
+    for col in range(m - 1, -1, -1):
+        s = r[col]
+        for q in range(col + 1, m):
+            s -= w[col, q] * x[q]
+        x[col] = s / w[col, col]
+    for col in range(m):
+        if not math.isfinite(x[col]):
+            return False
+    return True
+
+
+@njit(**_JIT)
+def determinant(a, w):  # pragma: no cover - compiled
+    """det a by elimination with partial pivoting (w: work array); NaN where a is not finite."""
+    m = a.shape[0]
+    w[:, :] = a
+    det = 1.0
+    for col in range(m):
+        piv = col
+        for i in range(col + 1, m):
+            if abs(w[i, col]) > abs(w[piv, col]):
+                piv = i
+        if not math.isfinite(w[piv, col]):
+            return np.nan
+        if w[piv, col] == 0.0:
+            return 0.0
+        if piv != col:
+            for q in range(m):
+                w[col, q], w[piv, q] = w[piv, q], w[col, q]
+            det = -det
+        det *= w[col, col]
+        for i in range(col + 1, m):
+            f = w[i, col] / w[col, col]
+            for q in range(col, m):
+                w[i, q] -= f * w[col, q]
+    return det
+
+
+@njit(**_JIT)
+def newton(p, u, v, c, scale, iter_max, tol, h, jv, step, w, r):  # pragma: no cover - compiled
+    """Newton–Raphson in place on v (eq. 11) on the scaled residual: (converged, updates).
+
+    Converged: max |h / scale| ≤ tol after fewer than iter_max updates (iter < iter_M). A step
+    that cannot be taken (J_v singular or not finite) stops it there, not converged."""
+    m = v.size
+    it = 0
+    while True:
+        residual(p, u, v, c, h)
+        res = 0.0
+        for q in range(m):
+            h[q] /= scale[q]
+            x = abs(h[q])
+            if not math.isfinite(x):
+                res = np.inf
+            elif x > res:
+                res = x
+        if res <= tol:
+            return it < iter_max, it
+        if it >= iter_max:
+            return False, it
+        jac_v(p, u, v, c, jv)
+        for a in range(m):
+            for b in range(m):
+                jv[a, b] /= scale[a]
+        if not solve(jv, h, step, w, r):
+            return False, it
+        for q in range(m):
+            v[q] -= step[q]
+        it += 1
+
+
+@njit(**_JIT)
+def conditioning(mode, jv, ju, dscale, root_sign, scaled, w):  # pragma: no cover - compiled
+    """(measure, det J_v) of the conditioning test in force (docs/protocol.md, 4):
+    partitioned |det J_v|; scaled |det(J_v D_v)| / ∏ row norms of [J_u D_u, J_v D_v]; global
+    σ_min of [J_u J_v] with scaled columns and unit rows. For the first two, 0 where the sign
+    of det J_v differs from ``root_sign`` (that of the root configuration; NaN: not known yet).
+    scaled, w: (m, m) work arrays."""
+    m, k = ju.shape
+    if mode == GLOBAL:
+        full = np.empty((m, k + m))
+        for a in range(m):
+            norm = 0.0
+            for b in range(k):
+                full[a, b] = ju[a, b] * dscale[b]
+                norm += full[a, b] * full[a, b]
+            for b in range(m):
+                full[a, k + b] = jv[a, b] * dscale[k + b]
+                norm += full[a, k + b] * full[a, k + b]
+            norm = math.sqrt(norm)
+            for b in range(k + m):
+                full[a, b] /= norm
+        for a in range(m):
+            for b in range(k + m):
+                if not math.isfinite(full[a, b]):
+                    return 0.0, np.nan
+        sv = np.linalg.svd(full)[1]
+        return sv[m - 1], np.nan
+    prod = 1.0
+    for a in range(m):
+        norm = 0.0
+        for b in range(k):
+            x = ju[a, b] * dscale[b]
+            norm += x * x
+        for b in range(m):
+            scaled[a, b] = jv[a, b] * (dscale[k + b] if mode == SCALED else 1.0)
+            norm += (jv[a, b] * dscale[k + b]) ** 2
+        prod *= math.sqrt(norm)
+    det = determinant(scaled, w)
+    kept = math.isnan(root_sign) or _sign(det) == root_sign
+    measure = abs(det) if kept else 0.0
+    if mode == SCALED:
+        measure /= prod
+    return measure, det
+
+
+@njit(**_JIT)
+def _sign(x):  # pragma: no cover - compiled
+    if x > 0:
+        return 1.0
+    if x < 0:
+        return -1.0
+    if x == 0:
+        return 0.0
+    return np.nan
+
+
+@njit(**_JIT)
+def design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints,
+           feasible, code, where, iters, cond_min, margin, raw, V, IT):  # pragma: no cover - compiled
+    """Everything of design d (one row of each output)."""
+    p = P[d]
+    kk, k = U.shape
+    m = V.shape[2]
+    n_q = reducers.size
+    for j in range(p.size):
+        if not math.isfinite(p[j]):
+            code[d] = NON_FINITE
+            return
+    if n_constraints > 0:
+        g = np.empty(n_constraints)
+        constraints(p, C, g)
+        worst = np.inf
+        for j in range(n_constraints):
+            if not g[j] <= 0.0:  # NaN counts as violated
+                if code[d] == OK:
+                    code[d] = CONSTRAINT
+                    where[d] = j
+            worst = min(worst, -g[j])  # NaN if any g is
+        if code[d] != OK:
+            margin[d] = worst
+            return
+    iter_max = int(S[S_ITER_MAX])
+    tol, mode, eps = S[S_TOL], int(S[S_MODE]), S[S_EPS]
+    need_value = S[S_NEED_VALUE] != 0.0
+    scale = np.empty(m)
+    residual_scale(p, C, scale)
+    v_all = np.empty((kk, m))
+    b_all = np.zeros((kk, m, k))
+    v = np.empty(m)
+    h = np.empty(m)
+    jv = np.empty((m, m))
+    ju = np.empty((m, k))
+    jvs = np.empty((m, m))
+    step = np.empty(m)
+    w = np.empty((m, m))
+    r = np.empty(m)
+    col = np.empty(m)
+    chk = np.empty(max(n_checks, 1))
+    q = np.empty(max(n_q, 1))
+    acc = np.empty(max(n_q, 1))
+    for j in range(n_q):
+        acc[j] = np.inf if reducers[j] == MIN else (-np.inf if reducers[j] == MAX else 0.0)
+    root = order[0]
+    initial_guess(p, U[root], C, v)
+    first = kk  # tree position of the first failure (kk: none)
+    fcode = OK
+    least = np.inf  # the least margin met, over configurations and tests
+    unknown = False  # a margin was NaN
+    root_sign = np.nan
+    cmin = np.inf
+    total = 0
+    closed = True
+    for pos in range(kk):
+        i = order[pos]
+        u = U[i]
+        if pos > 0:  # predictor, eq. (8), from the parent's solution
+            a = parent[i]
+            for s in range(m):
+                dv = 0.0
+                for t in range(k):
+                    dv += b_all[a, s, t] * (u[t] - U[a, t])
+                v[s] = v_all[a, s] + (dv if math.isfinite(dv) else 0.0)
+        ok, it = newton(p, u, v, C, scale, iter_max, tol, h, jvs, step, w, r)
+        for s in range(m):
+            V[d, i, s] = v[s]
+            v_all[i, s] = v[s]
+        IT[d, i] = it
+        total += it
+        if not ok:
+            if first == kk:
+                first, fcode = pos, NR
+            closed = False
+            break
+        jac_v(p, u, v, C, jv)
+        jac_u(p, u, v, C, ju)
+        measure, det = conditioning(mode, jv, ju, dscale, root_sign, jvs, w)
+        if pos == 0:
+            root_sign = _sign(det)
+        if measure < cmin:
+            cmin = measure
+        cm = (measure - eps) / eps if eps > 0 else measure  # ≥ 0 exactly where measure ≥ eps
+        if math.isnan(cm):
+            unknown = True
+        least = min(least, cm)
+        if not measure >= eps and first == kk:
+            first, fcode = pos, CONDITIONING
+        if n_checks > 0:
+            checks(p, u, v, jv, ju, C, chk)
+            for j in range(n_checks):
+                if math.isnan(chk[j]):
+                    unknown = True
+                else:
+                    least = min(least, chk[j])
+                if not chk[j] >= 0.0 and first == kk:
+                    first, fcode = pos, CHECK + j
+        if need_value and n_q > 0:
+            quantities(p, u, v, jv, ju, C, q)
+            for j in range(n_q):
+                red = reducers[j]
+                if red == MIN:
+                    acc[j] = min(acc[j], q[j])
+                elif red == MAX:
+                    acc[j] = max(acc[j], q[j])
+                else:
+                    acc[j] += q[j]
+        # B_vu = −J_v⁻¹ J_u for the children (0 where J_v is singular)
+        for t in range(k):
+            for s in range(m):
+                col[s] = -ju[s, t]
+            if solve(jv, col, step, w, r):
+                for s in range(m):
+                    b_all[i, s, t] = step[s]
+    iters[d] = total
+    code[d] = fcode
+    feasible[d] = first == kk
+    if first < kk:
+        where[d] = order[first]
+    if closed:
+        cond_min[d] = cmin
+        margin[d] = np.nan if (unknown and least >= 0) else least
+        if need_value:
+            for j in range(n_q):
+                if reducers[j] == MEAN:
+                    acc[j] /= kk
+            out = raw[d]
+            values(p, acc[:n_q], C, out)
+    else:  # a loop that did not close gives no margin, unless a test had failed before it
+        margin[d] = least if least < 0 else np.nan
+
+
+@njit(parallel=True, **_JIT)
+def run_parallel(P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints,
+                 feasible, code, where, iters, cond_min, margin, raw, V, IT):  # pragma: no cover - compiled
+    """``design`` for every row of P, designs shared among numba's threads."""
+    for d in prange(P.shape[0]):
+        design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints,
+               feasible, code, where, iters, cond_min, margin, raw, V, IT)
+
+
+@njit(**_JIT)
+def run_serial(P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints,
+               feasible, code, where, iters, cond_min, margin, raw, V, IT):  # pragma: no cover - compiled
+    """The same, on the calling thread (a forked child, or a batch of one)."""
+    for d in range(P.shape[0]):
+        design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints,
+               feasible, code, where, iters, cond_min, margin, raw, V, IT)

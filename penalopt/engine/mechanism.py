@@ -1,0 +1,169 @@
+"""EngineMechanism: a mechanism written as per-design scalar functions, closed by the compiled engine.
+
+A subclass declares what a LoopMechanism declares (parameters, objectives, n_dependent,
+thresholds, options, inputs) and writes its physics as plain functions of one design and one
+configuration, filling an output array (docs/engine.md):
+
+=================================================  =============  ==========================================
+function (static method)                           out            what it is
+=================================================  =============  ==========================================
+``initial_guess(p, u, c, out)``                    (m,)           v near the wanted branch at the root u
+``residual(p, u, v, c, out)``                      (m,)           h(u, v; p)
+``jac_v(p, u, v, c, out)`` (optional)              (m, m)         ∂h/∂v; central differences if absent
+``jac_u(p, u, v, c, out)`` (optional)              (m, k)         ∂h/∂u (the predictor); the same if absent
+``residual_scale(p, c, out)`` (optional)           (m,)           the size of h for the stopping test (1)
+``checks(p, u, v, jv, ju, c, out)`` (optional)     (checks,)      a margin per check, ≥ 0 passes
+``quantities(p, u, v, jv, ju, c, out)``            (reducers,)    per-configuration quantities
+``values(p, r, c, out)``                           (objectives,)  the objectives from the reduced quantities r
+``constraints(p, c, out)`` (optional)              (constraints,) design constraints g(p) ≤ 0
+=================================================  =============  ==========================================
+
+p is the design (d,), u a configuration (k,), v the dependent coordinates (m,), c the
+mechanism's constants (``constants()``: its options as numbers), all contiguous float64.
+penalopt compiles them with numba into one kernel per mechanism, parallel over designs.
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import ClassVar
+
+import numpy as np
+
+from ..mechanisms.base import AssemblySettings, Mechanism, MechanismResult, Threshold
+from ..mechanisms.loop import GLOBAL, SCALED, MechanismContractError
+from . import build
+from .tree import sequence_tree, tree_order
+
+REDUCERS = {"sum": 0, "mean": 1, "min": 2, "max": 3}
+MODES = {"partitioned": 0, "scaled": 1, "global": 2}
+FD_STEP = 6e-6  # the central differences' relative step (the same rule as the numpy protocol's)
+_LOCK = threading.Lock()  # numba's work-queue layer aborts if two threads launch parallel kernels at once
+_KERNELS: dict[type, object] = {}
+
+
+class EngineMechanism(Mechanism):
+    """Base of mechanisms closed by the compiled engine (see the module doc and docs/engine.md)."""
+
+    n_dependent: ClassVar[int]
+    input_name: ClassVar[str] = "u"
+    input_unit: ClassVar[str] = ""
+    det_threshold: ClassVar[Threshold] = Threshold("det", "-", 1e-9, "conditioning: partitioned: |det J_v| at every configuration")
+    conditionings = ("partitioned", "scaled", "global")
+    check_codes: ClassVar[tuple[str, ...]] = ()  # the reason code of each check, in the order of checks' out
+    constraint_names: ClassVar[tuple[str, ...]] = ()
+    constraint_code: ClassVar[str] = "design_constraint"
+    reducers: ClassVar[tuple[str, ...]] = ()  # one per quantity: sum, mean, min or max over the configurations
+    compiled = True  # for listings: this mechanism runs compiled
+
+    initial_guess = residual = quantities = values = None
+    jac_v = jac_u = residual_scale = checks = constraints = None
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if "thresholds" in cls.__dict__:
+            cls._own_thresholds = tuple(t for t in cls.__dict__["thresholds"]
+                                        if t.name not in (cls.det_threshold.name, "det_scaled", "global"))
+        cls.thresholds = (cls.det_threshold,) + getattr(cls, "_own_thresholds", ()) + (SCALED, GLOBAL)
+        bad = [r for r in cls.reducers if r not in REDUCERS]
+        if bad:
+            raise TypeError(f"{cls.__name__}.reducers: {bad} not among {', '.join(REDUCERS)}")
+
+    def __init__(self, objective: str, settings: AssemblySettings, options=None):
+        super().__init__(objective, settings, options)
+        missing = [f for f in build.REQUIRED if getattr(type(self), f) is None]
+        if missing:
+            raise MechanismContractError(f"{type(self).__name__} does not define {', '.join(missing)}()")
+        u = np.asarray(self.inputs(), dtype=float)
+        u = u[:, None] if u.ndim == 1 else u
+        if u.ndim != 2 or u.shape[0] < 1:
+            raise MechanismContractError(f"{type(self).__name__}.inputs() must give (K,) or (K, k) configurations, "
+                                         f"got shape {u.shape}")
+        self.u = np.ascontiguousarray(u)
+        kk, k = u.shape
+        m = int(self.n_dependent)
+        self.parent = np.ascontiguousarray(self.tree(), dtype=np.int64)
+        if self.parent.shape != (kk,):
+            raise MechanismContractError(f"{type(self).__name__}.tree() must give {kk} parents, got shape {self.parent.shape}")
+        self.order = tree_order(self.parent)
+        self.labels = np.asarray(self.input_labels(), dtype=object)
+        if self.labels.shape != (kk,):
+            raise MechanismContractError(f"{type(self).__name__}.input_labels() must give {kk} labels")
+        self.c = np.ascontiguousarray(self.constants(), dtype=float).reshape(-1)
+        self.dscale = np.ascontiguousarray(np.broadcast_to(np.asarray(self.coordinate_scales(), dtype=float), (k + m,)))
+        self.reducer_codes = np.array([REDUCERS[r] for r in self.reducers], dtype=np.int64)
+        self.objective_index = list(self.objectives).index(self.objective.name)
+        self.numerical_jacobians = [f for f in ("jac_v", "jac_u") if getattr(type(self), f) is None]
+        mode = self.settings.conditioning
+        self.fail_codes = np.array(["", "non_finite_design", self.constraint_code, "nr_not_converged",
+                                    "conditioning_below_eps" if mode == "global" else "det_jv_below_eps",
+                                    *self.check_codes], dtype=object)
+
+    # -- what a subclass may override (numpy level, called once) -----------------------------
+    def inputs(self) -> np.ndarray:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def constants(self) -> np.ndarray:
+        """The numbers the compiled functions read as c (the options they need), 1-D float64."""
+        return np.zeros(0)
+
+    def tree(self) -> np.ndarray:
+        """The configuration tree (a parent array, engine.tree): the sequence of ``inputs()`` by default."""
+        return sequence_tree(self.u.shape[0])
+
+    def coordinate_scales(self) -> np.ndarray | float:
+        """Characteristic sizes of (u, v), (k + m,): for the scaled and global conditioning."""
+        return 1.0
+
+    def input_labels(self) -> list[str]:
+        return [f"{self.input_name}=" + ",".join(f"{x:.4g}" for x in row) + self.input_unit for row in self.u]
+
+    # -- the engine ---------------------------------------------------------------------------
+    @classmethod
+    def kernel(cls):
+        """The compiled kernel module of this class (built, or loaded from numba's cache, once per process)."""
+        got = _KERNELS.get(cls)
+        if got is None:
+            got = _KERNELS[cls] = build.compile_mechanism({f: getattr(cls, f) for f in build.REQUIRED + build.OPTIONAL})
+        return got
+
+    def eps_in_force(self) -> float:
+        name = {"partitioned": self.det_threshold.name, "scaled": "det_scaled", "global": "global"}[self.settings.conditioning]
+        return self.eps[name]
+
+    def run(self, designs: np.ndarray, need_value: bool = True) -> dict[str, np.ndarray]:
+        """The kernel's outputs for a batch: feasible, code, where (configuration or constraint),
+        iterations, conditioning, margin, raw (n, objectives), v (n, K, m), iterations_at (n, K)."""
+        from ..mechanisms.hunt_kernel import forked
+
+        p = np.ascontiguousarray(np.atleast_2d(np.asarray(designs, dtype=float)))
+        n = p.shape[0]
+        kk, m = self.u.shape[0], int(self.n_dependent)
+        s = self.settings
+        settings = np.array([s.iter_max, s.nr_tol, MODES[s.conditioning], self.eps_in_force(), float(need_value), FD_STEP])
+        out = {"feasible": np.zeros(n, dtype=np.bool_), "code": np.zeros(n, dtype=np.int64),
+               "where": np.full(n, -1, dtype=np.int64), "iterations": np.zeros(n, dtype=np.int64),
+               "conditioning": np.full(n, np.nan), "margin": np.full(n, np.nan),
+               "raw": np.full((n, len(self.objectives)), np.nan), "v": np.full((n, kk, m), np.nan),
+               "iterations_at": np.zeros((n, kk), dtype=np.int64)}
+        module = self.kernel()
+        fn = module.run_serial if n == 1 or forked() else module.run_parallel
+        with _LOCK:
+            fn(p, self.c, self.u, self.parent, self.order, self.dscale, settings, self.reducer_codes,
+               len(self.check_codes), len(self.constraint_names), *out.values())
+        return out
+
+    def evaluate(self, designs: np.ndarray, need_value: bool = True) -> MechanismResult:
+        r = self.run(designs, need_value)
+        code, where = r["code"], r["where"]
+        n = code.size
+        reason = np.full(n, "", dtype=object)
+        for i in np.flatnonzero(~r["feasible"]):
+            c = int(code[i])
+            at = "" if c == 1 else "@" + (self.constraint_names[where[i]] if c == 2 else self.labels[where[i]])
+            reason[i] = self.fail_codes[c] + at
+        raw = r["raw"][:, self.objective_index]
+        raw = np.where(np.isfinite(raw), raw, np.nan)
+        return MechanismResult(feasible=r["feasible"], value=np.where(r["feasible"], raw, np.nan), raw_value=raw,
+                               reason=reason, nr_iterations=r["iterations"], conditioning=r["conditioning"],
+                               margin=r["margin"], fail_index=np.where(code >= 3, where, -1))

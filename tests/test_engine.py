@@ -1,0 +1,268 @@
+"""The compiled continuation engine (penalopt.engine) against the numpy protocol and closed forms.
+
+The mechanism is examples/slider_stroke: an offset slider-crank (crank r, rod l, offset e)
+through a full turn of 72 crank angles, v = (φ, s), written once on the numpy protocol
+(SliderStroke, boolean check) and once as compiled scalar functions (SliderStrokeEngine,
+margin check).
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from penalopt.engine import EngineMechanism, grid_points, grid_tree, jit, sequence_tree, tree_order
+from penalopt.mechanisms import MECHANISMS, AssemblySettings
+
+REPO = Path(__file__).resolve().parent.parent
+FILE = REPO / "examples" / "slider_stroke" / "slider_stroke.py"
+Numpy = MECHANISMS.resolve("SliderStroke", file=FILE)
+Engine = MECHANISMS.resolve("SliderStrokeEngine", file=FILE)
+MU_MIN = 40.0
+
+
+def pair(options=None, **settings):
+    s = AssemblySettings(**settings)
+    return Numpy("stroke", s, options), Engine("stroke", s, options)
+
+
+def random_designs(n: int, seed: int) -> np.ndarray:
+    """Designs on both sides of the assembly border l = r + |e| and of the transmission border
+    (r + |e|)/l = cos μ_min: l from 0.7 to 3 times r + |e|."""
+    rng = np.random.default_rng(seed)
+    r = rng.uniform(10, 60, n)
+    e = rng.uniform(-40, 40, n)
+    l = (r + np.abs(e)) * rng.uniform(0.7, 3.0, n)
+    return np.column_stack([r, l, e])
+
+
+# -- trees ------------------------------------------------------------------------------------
+def test_sequence_tree_and_its_order():
+    parent = sequence_tree(5)
+    assert parent.tolist() == [-1, 0, 1, 2, 3]
+    assert tree_order(parent).tolist() == [0, 1, 2, 3, 4]
+
+
+def test_grid_tree_is_the_hunt_workspace_tree():
+    # an independent implementation: the Hunt platform's workspace (5³ positions × 3² angles,
+    # home at the centre) builds its parents from its own centred coordinates
+    from penalopt.mechanisms.hunt import make_workspace
+
+    ws = make_workspace(60.0, 5, [-15.0, 0.0, 15.0])
+    parent = grid_tree((5, 5, 5, 3, 3), (2, 2, 2, 1, 1))
+    home = np.ravel_multi_index((2, 2, 2, 1, 1), (5, 5, 5, 3, 3))
+    expected = ws.parent.copy()
+    assert expected[home] == home  # the workspace marks its root as its own parent, the engine as −1
+    expected[home] = -1
+    assert np.array_equal(parent, expected)
+    assert np.array_equal(tree_order(parent), ws.order)  # breadth-first from home = ring by ring
+
+
+@pytest.mark.parametrize("sizes, home", [((4, 3), (0, 2)), ((6,), (5,)), ((3, 4, 2), (1, 3, 0))])
+def test_grid_tree_is_rooted_at_home_and_covers_the_grid(sizes, home):
+    parent = grid_tree(sizes, home)
+    k = int(np.prod(sizes))
+    assert parent.shape == (k,)
+    order = tree_order(parent)  # raises unless one tree over all K configurations
+    assert sorted(order.tolist()) == list(range(k))
+    root = np.ravel_multi_index(home, sizes)
+    assert order[0] == root and parent[root] == -1
+    pos = np.empty(k, dtype=int)
+    pos[order] = np.arange(k)
+    idx = np.array(np.unravel_index(np.arange(k), sizes)).T
+    ring = np.max(np.abs(idx - np.asarray(home)), axis=1)
+    for i in range(k):
+        if i == root:
+            continue
+        a = parent[i]
+        assert pos[a] < pos[i]  # the parent is solved first
+        assert np.max(np.abs(idx[i] - idx[a])) == 1  # a neighbour on the grid …
+        assert ring[a] == ring[i] - 1  # … one ring nearer home
+    assert np.array_equal(ring[order], np.sort(ring))  # breadth-first
+    pts = grid_points([np.arange(s) * 2.0 for s in sizes])
+    assert np.array_equal(pts, idx * 2.0)  # grid_points numbers the configurations the same way
+
+
+@pytest.mark.parametrize("parent", [[-1, 2, 1], [-1, -1, 0], [0, 1, 1], [-1, 5]])
+def test_a_parent_array_that_is_not_one_tree_is_refused(parent):
+    with pytest.raises(ValueError):
+        tree_order(np.array(parent))
+
+
+# -- the engine against the numpy protocol ----------------------------------------------------
+@pytest.mark.parametrize("conditioning", ["partitioned", "scaled", "global"])
+def test_engine_gives_the_numpy_protocols_feasibility_reasons_and_values(conditioning):
+    a, b = pair(conditioning=conditioning)
+    x = random_designs(300, seed=1)
+    x[:3] = [[np.nan, 100.0, 0.0], [20.0, 8.0, 10.0], [30.0, 150.0, 10.0]]  # non-finite, l < e: no closure at θ = 0, feasible
+    ra, rb = a.evaluate(x), b.evaluate(x)
+    codes = {r.split("@")[0] for r in ra.reason}
+    # the sample holds every outcome, so that the comparison is not vacuous
+    assert {"", "non_finite_design", "nr_not_converged", "transmission_below_min"} <= codes
+    assert np.array_equal(ra.feasible, rb.feasible)
+    assert np.array_equal(ra.reason, rb.reason)
+    assert np.array_equal(ra.nr_iterations, rb.nr_iterations)
+    assert np.array_equal(np.isnan(ra.raw_value), np.isnan(rb.raw_value))
+    # the same Newton–Raphson to tol 1e-10 mm on h: positions (mm) agree to ~1e-10, the stroke to 1e-8
+    np.testing.assert_allclose(rb.raw_value, ra.raw_value, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(rb.value, ra.value, rtol=0, atol=1e-8)
+    # determinants by our elimination vs LAPACK's LU, an SVD by LAPACK on both: a few ulps of ~1e2
+    np.testing.assert_allclose(rb.conditioning, ra.conditioning, rtol=1e-9, atol=1e-12)
+
+
+def test_engine_newton_raphson_and_predictor_follow_the_numpy_path():
+    a, b = pair()
+    x = random_designs(200, seed=2)
+    closure = a.solve(x)
+    r = b.run(x)
+    assert np.array_equal(r["iterations_at"], closure.iterations)  # the same updates at every angle
+    assert np.array_equal(np.isnan(r["v"]), np.isnan(closure.v))  # NaN where not followed, on both
+    ok = closure.converged
+    assert ok.any() and np.isnan(closure.v).any()
+    # converged to max |h| ≤ 1e-10 mm from the same starting points: the roots agree to ~1e-10 (φ in
+    # rad, s in mm). Where Newton–Raphson failed, its last iterates diverge and are not compared.
+    np.testing.assert_allclose(r["v"][ok], closure.v[ok], rtol=0, atol=1e-9)
+
+
+class NumericalJacobians(Engine):
+    jac_v = jac_u = None  # the engine differentiates the residual in compiled code
+
+
+class NumpyNumerical(Numpy):
+    jacobian_v = jacobian_u = None
+
+
+def test_numerical_jacobians_in_compiled_code_match_the_numpy_ones():
+    s = AssemblySettings()
+    a, b, exact = NumpyNumerical("stroke", s), NumericalJacobians("stroke", s), Engine("stroke", s)
+    assert b.numerical_jacobians == ["jac_v", "jac_u"]
+    x = random_designs(150, seed=3)
+    ra, rb, re = a.evaluate(x), b.evaluate(x), exact.evaluate(x)
+    assert np.array_equal(ra.reason, rb.reason) and np.array_equal(re.reason, rb.reason)
+    # central differences, step 6e-6: truncation ~1e-11 relative; the roots are the same to NR's tolerance
+    np.testing.assert_allclose(rb.raw_value, re.raw_value, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(rb.conditioning, ra.conditioning, rtol=1e-8)
+
+
+# -- closed forms -----------------------------------------------------------------------------
+def closed_form_positions(x: np.ndarray, angles: int) -> np.ndarray:
+    """s(θ) = r cos θ + sqrt(l² − (e − r sin θ)²) at the sampled crank angles, (n, angles)."""
+    r, l, e = (x[:, i : i + 1] for i in range(3))
+    th = np.radians(np.arange(angles) * 360.0 / angles)
+    return r * np.cos(th) + np.sqrt(l**2 - (e - r * np.sin(th)) ** 2)
+
+
+def test_stroke_and_margin_match_the_closed_form():
+    a, b = pair()
+    x = random_designs(300, seed=4)
+    res = b.evaluate(x)
+    sin_max = (x[:, 0] + np.abs(x[:, 2])) / x[:, 1]  # max |sin φ| over the turn, met at θ = ∓90°, sampled
+    assembles = sin_max < 1.0  # l > r + |e|
+    assert np.array_equal(np.isfinite(res.raw_value), assembles)
+    s = closed_form_positions(x[assembles], 72)
+    np.testing.assert_allclose(res.raw_value[assembles], s.max(1) - s.min(1), rtol=0, atol=1e-8)
+    # the margin: the least transmission angle minus μ_min, in degrees (l·cos φ ≥ 1 mm holds with a wide margin
+    # wherever μ ≥ 1°, so the check is the least of the tests)
+    mu_least = np.degrees(np.arccos(sin_max[assembles]))
+    near = mu_least > 1.0
+    np.testing.assert_allclose(res.margin[assembles][near], (mu_least - MU_MIN)[near], rtol=0, atol=1e-7)
+    assert np.array_equal(res.feasible, assembles & (np.degrees(np.arccos(np.minimum(sin_max, 1))) >= MU_MIN))
+    assert np.array_equal(res.margin[assembles] >= 0, res.feasible[assembles])
+
+
+def test_stroke_against_the_continuous_closed_form():
+    # 3600 angles: each extreme is missed by at most ½·|s''|·(Δθ/2)² with |s''| ≲ 4r here and
+    # Δθ/2 = 8.7e-4 rad: < 1e-4 mm for r ≤ 60 mm; the tolerance is 1e-3 mm
+    _, b = pair(options={"angles": 3600})
+    x = np.array([[30.0, 150.0, 10.0], [50.0, 200.0, -30.0], [20.0, 90.0, 35.0], [60.0, 240.0, 0.0]])
+    res = b.evaluate(x)
+    r, l, e = x.T
+    stroke = np.sqrt((l + r) ** 2 - e**2) - np.sqrt((l - r) ** 2 - e**2)
+    assert res.feasible.all()
+    np.testing.assert_allclose(res.value, stroke, rtol=0, atol=1e-3)
+    assert np.all(res.value <= stroke + 1e-9)  # sampled extremes never exceed the true ones
+
+
+# -- the penalised objective on the engine ----------------------------------------------------
+def test_the_penalised_objective_is_the_same_on_both_and_the_margin_saves_model_calls():
+    from penalopt.config import load_study
+    from penalopt.study import build_study
+
+    folder = REPO / "examples" / "slider_stroke"
+    sa = build_study(load_study(folder / "study.yaml"), file=str(folder / "study.yaml"))
+    sb = build_study(load_study(folder / "study-engine.yaml"), file=str(folder / "study-engine.yaml"))
+    x = sa.lower + (sa.upper - sa.lower) * np.random.default_rng(5).uniform(size=(60, 3))
+    ea, eb = sa.objective(x), sb.objective(x)
+    bad = ~ea.feasible
+    assert bad.sum() > 10 and np.array_equal(ea.feasible, eb.feasible)
+    assert np.array_equal(ea.reason, eb.reason)
+    # both border points are within bisection_tol = 1e-6 (in bound ranges) of the border, and the
+    # value moves with slope 100 per unit: values agree to ~1e-4 plus f's change over 1e-6 of a range
+    np.testing.assert_allclose(eb.value, ea.value, rtol=0, atol=1e-3)
+    assert eb.model_calls[bad].mean() < 0.5 * ea.model_calls[bad].mean()  # regula falsi on the margin
+
+
+# -- compiled code rules ----------------------------------------------------------------------
+def test_fastmath_is_refused():
+    with pytest.raises(ValueError, match="fastmath"):
+        jit(lambda x: x, fastmath=True)
+
+
+class NaNResidual(Engine):
+    """A residual that returns NaN instead of raising where the rod cannot reach the slide."""
+
+    @staticmethod
+    def residual(p, u, v, c, out):
+        th = u[0] * math.pi / 180.0
+        out[0] = p[0] * math.cos(th) + p[1] * math.cos(v[0]) - v[1]
+        out[1] = p[0] * math.sin(th) + p[1] * math.sin(v[0]) - p[2] + math.sqrt(p[1] - 100.0) * 0.0
+
+
+def test_a_nan_in_compiled_code_is_a_loop_that_does_not_close():
+    m = NaNResidual("stroke", AssemblySettings())
+    res = m.evaluate(np.array([[30.0, 150.0, 10.0], [30.0, 90.0, 10.0]]))  # l < 100: sqrt of a negative
+    assert res.feasible.tolist() == [True, False]
+    assert res.reason[1] == "nr_not_converged@theta=0deg"
+    assert np.isnan(res.margin[1])
+
+
+class MissingValues(EngineMechanism):
+    name = "incomplete"
+    parameters = Engine.parameters
+    objectives = Engine.objectives
+    n_dependent = 2
+    residual = Engine.residual
+    initial_guess = Engine.initial_guess
+
+    def inputs(self):
+        return np.zeros(3)
+
+
+def test_a_mechanism_without_its_required_functions_is_refused():
+    from penalopt.mechanisms import MechanismContractError
+
+    with pytest.raises(MechanismContractError, match="quantities, values"):
+        MissingValues("stroke", AssemblySettings())
+
+
+def _worker_evaluate(x):
+    m = Engine("stroke", AssemblySettings())
+    res = m.evaluate(x)
+    k = m.kernel()
+    stats = k.run_parallel.stats
+    return res.raw_value, res.reason, sum(stats.cache_hits.values()), sum(stats.cache_misses.values())
+
+
+def test_a_spawned_worker_loads_the_kernel_from_the_cache_and_agrees():
+    x = random_designs(40, seed=6)
+    here = Engine("stroke", AssemblySettings()).evaluate(x)  # compiles (or loads) the kernel in this process
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(1) as pool:
+        raw, reason, hits, misses = pool.apply(_worker_evaluate, (x,))
+    assert (hits, misses) == (1, 0)
+    assert np.array_equal(reason, here.reason)
+    assert np.array_equal(raw, here.raw_value, equal_nan=True)  # same machine, same code: bit for bit
