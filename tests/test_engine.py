@@ -165,11 +165,12 @@ def test_stroke_and_margin_match_the_closed_form():
     assert np.array_equal(np.isfinite(res.raw_value), assembles)
     s = closed_form_positions(x[assembles], 72)
     np.testing.assert_allclose(res.raw_value[assembles], s.max(1) - s.min(1), rtol=0, atol=1e-8)
-    # the margin: the least transmission angle minus μ_min, in degrees (l·cos φ ≥ 1 mm holds with a wide margin
-    # wherever μ ≥ 1°, so the check is the least of the tests)
-    mu_least = np.degrees(np.arccos(sin_max[assembles]))
-    near = mu_least > 1.0
-    np.testing.assert_allclose(res.margin[assembles][near], (mu_least - MU_MIN)[near], rtol=0, atol=1e-7)
+    # the margin: the least of l·(cos μ_min − |sin φ|) (the check, in mm) and l·|cos φ| − ε (the
+    # conditioning, in mm with ε = 1 mm); l·|cos φ| − ε exceeds the check's by ≥ 0.23·l − 1 > 0 here
+    l = x[assembles, 1]
+    expected = l * (np.cos(np.radians(MU_MIN)) - sin_max[assembles])
+    # φ to ~1e-12 rad from Newton–Raphson's tolerance; l ≤ 300 mm: 1e-8 mm is generous
+    np.testing.assert_allclose(res.margin[assembles], expected, rtol=0, atol=1e-8)
     assert np.array_equal(res.feasible, assembles & (np.degrees(np.arccos(np.minimum(sin_max, 1))) >= MU_MIN))
     assert np.array_equal(res.margin[assembles] >= 0, res.feasible[assembles])
 

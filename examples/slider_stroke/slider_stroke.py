@@ -8,7 +8,10 @@ slide) at every crank angle.
 
 The same mechanism is written twice: ``SliderStroke`` on the numpy protocol (a boolean check)
 and ``SliderStrokeEngine`` as compiled scalar functions (penalopt.engine; the check returns a
-margin, μ − μ_min in degrees, so that the border search interpolates instead of bisecting).
+margin, l·(cos μ_min − |sin φ|) in mm, so that the border search interpolates instead of
+bisecting). As l·sin φ = e − r sin θ, that margin is linear in the design at each crank angle:
+interpolation finds its zero in about one step, where μ − μ_min (a square root near μ = 0)
+would need several.
 tests/test_engine.py holds the two equal.
 """
 
@@ -63,9 +66,9 @@ class SliderStroke(LoopMechanism):
         ph = np.arcsin(np.clip(e / l, -1.0, 1.0))
         return np.stack([ph, r + l * np.cos(ph)], -1)
 
-    def checks(self, p, closure):  # μ = acos |sin φ| ≥ μ_min at every crank angle
-        mu = np.degrees(np.arccos(np.minimum(1.0, np.abs(np.sin(closure.v[..., 0])))))
-        return [("transmission_below_min", mu >= self.config.min_transmission_deg)]
+    def checks(self, p, closure):  # μ = acos |sin φ| ≥ μ_min at every crank angle: |sin φ| ≤ cos μ_min
+        bound = np.cos(np.radians(self.config.min_transmission_deg))
+        return [("transmission_below_min", np.abs(np.sin(closure.v[..., 0])) <= bound)]
 
     def objective_value(self, name, p, closure):
         s = closure.v[..., 1]
@@ -74,7 +77,7 @@ class SliderStroke(LoopMechanism):
 
 # -- the same mechanism as compiled scalar functions ---------------------------------------------
 # each function takes one design p = (r, l, e), one crank angle u = (θ in degrees,), the dependent
-# coordinates v = (φ, s) and the constants c = (μ_min in degrees,), and fills out
+# coordinates v = (φ, s) and the constants c = (cos μ_min,), and fills out
 
 
 class SliderStrokeEngine(EngineMechanism):
@@ -95,7 +98,7 @@ class SliderStrokeEngine(EngineMechanism):
         return [f"theta={t:.4g}deg" for t in self.inputs()]
 
     def constants(self):
-        return np.array([self.config.min_transmission_deg])
+        return np.array([np.cos(np.radians(self.config.min_transmission_deg))])
 
     @staticmethod
     def initial_guess(p, u, c, out):
@@ -123,8 +126,8 @@ class SliderStrokeEngine(EngineMechanism):
         out[1, 0] = p[0] * math.cos(th) * DEG
 
     @staticmethod
-    def checks(p, u, v, jv, ju, c, out):  # μ − μ_min in degrees
-        out[0] = math.degrees(math.acos(min(1.0, abs(math.sin(v[0]))))) - c[0]
+    def checks(p, u, v, jv, ju, c, out):  # l·(cos μ_min − |sin φ|) in mm: ≥ 0 exactly where μ ≥ μ_min
+        out[0] = p[1] * (c[0] - abs(math.sin(v[0])))
 
     @staticmethod
     def quantities(p, u, v, jv, ju, c, out):
