@@ -25,6 +25,10 @@ Sections (``--only`` takes a comma-separated list of these names):
     border      the paper GA, 60 generations in one process: the border search on model calls alone
                 beside the cheap-margin search (model and margin-only calls per infeasible design,
                 wall time; benchmarks/cost_model.py)
+    engine      the compiled engine beside the numpy protocol on the slider-crank stroke example:
+                penalised evaluations/s at batch 10 and 200, model calls per infeasible design with a
+                boolean check and with a margin, compile time and a second run from the cache
+                (benchmarks/engine.py)
 
 Every figure is a median over repeats where repeats are made. The machine facts and
 the load average are printed with the table, because the figures depend on both.
@@ -57,10 +61,11 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from benchmarks import baseline  # noqa: E402
+from benchmarks.engine import bench_engine  # noqa: E402
 from benchmarks.protocol import bench_protocol  # noqa: E402
 
 SECTIONS = ("throughput", "ga", "mainjob", "costmodel", "scaling", "ejector", "peers", "sweep", "protocol",
-            "yardstick", "cma", "border")
+            "yardstick", "cma", "border", "engine")
 TARGET_GDI = 58.5
 
 
@@ -629,7 +634,7 @@ from benchmarks.cost_model import bench_border, bench_costmodel, bench_mainjob  
 
 BENCHES = {"throughput": bench_throughput, "ga": bench_ga, "mainjob": bench_mainjob, "costmodel": bench_costmodel,
            "scaling": bench_scaling, "ejector": bench_ejector, "peers": bench_peers, "sweep": bench_sweep,
-           "protocol": bench_protocol, "border": bench_border}
+           "protocol": bench_protocol, "border": bench_border, "engine": bench_engine}
 
 
 def _register_yardsticks() -> None:

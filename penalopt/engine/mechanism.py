@@ -55,6 +55,10 @@ class EngineMechanism(Mechanism):
     constraint_code: ClassVar[str] = "design_constraint"
     reducers: ClassVar[tuple[str, ...]] = ()  # one per quantity: sum, mean, min or max over the configurations
     compiled = True  # for listings: this mechanism runs compiled
+    # batches smaller than this run on the calling thread: waking numba's threads costs more than
+    # they save on a few designs of a light mechanism (measured on the slider-crank example, 72
+    # configurations: 10 designs took 2.7× longer threaded than serial on a loaded 2-core machine)
+    parallel_from: ClassVar[int] = 32
 
     initial_guess = residual = quantities = values = None
     jac_v = jac_u = residual_scale = checks = constraints = None
@@ -147,7 +151,7 @@ class EngineMechanism(Mechanism):
                "raw": np.full((n, len(self.objectives)), np.nan), "v": np.full((n, kk, m), np.nan),
                "iterations_at": np.zeros((n, kk), dtype=np.int64)}
         module = self.kernel()
-        fn = module.run_serial if n == 1 or forked() else module.run_parallel
+        fn = module.run_serial if n < self.parallel_from or forked() else module.run_parallel
         with _LOCK:
             fn(p, self.c, self.u, self.parent, self.order, self.dscale, settings, self.reducer_codes,
                len(self.check_codes), len(self.constraint_names), *out.values())
