@@ -94,15 +94,18 @@ def test_a_parent_array_that_is_not_one_tree_is_refused(parent):
 
 
 # -- the engine against the numpy protocol ----------------------------------------------------
-@pytest.mark.parametrize("conditioning", ["partitioned", "scaled", "global"])
-def test_engine_gives_the_numpy_protocols_feasibility_reasons_and_values(conditioning):
-    a, b = pair(conditioning=conditioning)
+@pytest.mark.parametrize("settings", [{"conditioning": "partitioned"}, {"conditioning": "scaled"},
+                                      {"conditioning": "global"}, {"iter_max": 3}])
+def test_engine_gives_the_numpy_protocols_feasibility_reasons_and_values(settings):
+    # iter_max 3: some crank angles need 3 updates, which iter < iter_M refuses, on both paths
+    a, b = pair(**settings)
     x = random_designs(300, seed=1)
     x[:3] = [[np.nan, 100.0, 0.0], [20.0, 8.0, 10.0], [30.0, 150.0, 10.0]]  # non-finite, l < e: no closure at θ = 0, feasible
     ra, rb = a.evaluate(x), b.evaluate(x)
     codes = {r.split("@")[0] for r in ra.reason}
     # the sample holds every outcome, so that the comparison is not vacuous
-    assert {"", "non_finite_design", "nr_not_converged", "transmission_below_min"} <= codes
+    assert {"", "non_finite_design", "nr_not_converged"} <= codes
+    assert "transmission_below_min" in codes
     assert np.array_equal(ra.feasible, rb.feasible)
     assert np.array_equal(ra.reason, rb.reason)
     assert np.array_equal(ra.nr_iterations, rb.nr_iterations)
