@@ -3,8 +3,8 @@
 numba's disk cache keys a compiled function to the file that defines it, and treats the
 globals it calls as constants of the compilation. The kernel (kernel.py) calls the
 mechanism's functions through the globals ``user_*``; so each mechanism gets its own copy of
-kernel.py, named after a digest of what the compilation depends on (the template, the source
-files of the mechanism's functions, which optional functions it gives), loaded with those
+kernel.py, named after a digest of what the compilation depends on (the template and
+linalg.py, the source files of the mechanism's functions, which optional functions it gives), loaded with those
 globals bound. A second process (a new run, a spawned worker) finds the same file and numba
 loads the kernel from its cache instead of compiling it; a changed plug-in file has another
 digest, so a stale kernel is never loaded. The file is written once, atomically, so that
@@ -27,6 +27,7 @@ from numba import njit
 from numba.core.registry import CPUDispatcher
 
 TEMPLATE = Path(__file__).with_name("kernel.py")
+SHARED = Path(__file__).with_name("linalg.py")  # compiled into every kernel: part of its digest
 REQUIRED = ("initial_guess", "residual", "quantities", "values")
 OPTIONAL = ("jac_v", "jac_u", "residual_scale", "checks", "constraints")
 JIT_OPTIONS = dict(cache=True, nogil=True, error_model="numpy")  # never fastmath: NaN must stay NaN
@@ -93,7 +94,7 @@ def compile_mechanism(functions: dict[str, object]) -> ModuleType:
     if missing:
         raise TypeError(f"an engine mechanism must define {', '.join(missing)}")
     fns = {name: (compiled(functions[name]) if functions.get(name) is not None else None) for name in REQUIRED + OPTIONAL}
-    parts = [hashlib.sha256(TEMPLATE.read_bytes()).hexdigest()]
+    parts = [hashlib.sha256(TEMPLATE.read_bytes() + SHARED.read_bytes()).hexdigest()]
     cacheable = True
     for name in REQUIRED + OPTIONAL:
         if fns[name] is None:

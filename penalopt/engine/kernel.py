@@ -19,9 +19,10 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from penalopt.engine.linalg import conditioning, sign, solve
+
 # the engine's option slots in the settings array S (float64, built by EngineMechanism)
-S_ITER_MAX, S_TOL, S_MODE, S_EPS, S_NEED_VALUE, S_FD_STEP = 0, 1, 2, 3, 4, 5
-PARTITIONED, SCALED, GLOBAL = 0, 1, 2
+S_ITER_MAX, S_TOL, S_MODE, S_EPS, S_NEED_VALUE = 0, 1, 2, 3, 4
 # failure codes per design; a check j fails with CHECK + j
 OK, NON_FINITE, CONSTRAINT, NR, CONDITIONING, CHECK = 0, 1, 2, 3, 4, 5
 # reducers of the per-configuration quantities
@@ -31,39 +32,39 @@ _JIT = dict(cache=True, nogil=True, error_model="numpy")  # no fastmath: NaN and
 
 
 @njit(**_JIT)
-def _fd_jac_v(p, u, v, c, out):  # pragma: no cover - compiled
-    """∂h/∂v by central differences, step 6e-6·max(1, |v_j|) (about the cube root of ε)."""
-    m = v.size
+def _central_differences(p, u, v, c, out, wrt_u):  # pragma: no cover - compiled
+    """∂h/∂v (or ∂h/∂u with wrt_u) by central differences, step 6e-6·max(1, |x_j|) (about the
+    cube root of ε, the numpy protocol's rule)."""
+    m, q = out.shape
     hp = np.empty(m)
     hm = np.empty(m)
-    x = v.copy()
-    for j in range(m):
-        step = 6e-6 * max(1.0, abs(v[j]))
-        x[j] = v[j] + step
-        user_residual(p, u, x, c, hp)  # noqa: F821
-        x[j] = v[j] - step
-        user_residual(p, u, x, c, hm)  # noqa: F821
-        x[j] = v[j]
+    x = u.copy() if wrt_u else v.copy()
+    for j in range(q):
+        x0 = x[j]
+        step = 6e-6 * max(1.0, abs(x0))
+        x[j] = x0 + step
+        if wrt_u:
+            user_residual(p, x, v, c, hp)  # noqa: F821
+        else:
+            user_residual(p, u, x, c, hp)  # noqa: F821
+        x[j] = x0 - step
+        if wrt_u:
+            user_residual(p, x, v, c, hm)  # noqa: F821
+        else:
+            user_residual(p, u, x, c, hm)  # noqa: F821
+        x[j] = x0
         for r in range(m):
             out[r, j] = (hp[r] - hm[r]) / (2.0 * step)
 
 
 @njit(**_JIT)
+def _fd_jac_v(p, u, v, c, out):  # pragma: no cover - compiled
+    _central_differences(p, u, v, c, out, False)
+
+
+@njit(**_JIT)
 def _fd_jac_u(p, u, v, c, out):  # pragma: no cover - compiled
-    """∂h/∂u by central differences, the same step rule."""
-    m, k = out.shape
-    hp = np.empty(m)
-    hm = np.empty(m)
-    x = u.copy()
-    for j in range(k):
-        step = 6e-6 * max(1.0, abs(u[j]))
-        x[j] = u[j] + step
-        user_residual(p, x, v, c, hp)  # noqa: F821
-        x[j] = u[j] - step
-        user_residual(p, x, v, c, hm)  # noqa: F821
-        x[j] = u[j]
-        for r in range(m):
-            out[r, j] = (hp[r] - hm[r]) / (2.0 * step)
+    _central_differences(p, u, v, c, out, True)
 
 
 @njit(**_JIT)
@@ -90,67 +91,6 @@ jac_u = user_jac_u if user_jac_u is not None else _fd_jac_u  # noqa: F821
 residual_scale = user_residual_scale if user_residual_scale is not None else _unit_scale  # noqa: F821
 checks = user_checks if user_checks is not None else _no_checks  # noqa: F821
 constraints = user_constraints if user_constraints is not None else _nothing  # noqa: F821
-
-
-@njit(**_JIT)
-def solve(a, b, x, w, r):  # pragma: no cover - compiled
-    """x = a⁻¹ b by Gaussian elimination with partial pivoting (w, r: work arrays); False where a
-    is singular (a zero or non-finite pivot) or x is not finite."""
-    m = b.size
-    w[:, :] = a
-    r[:] = b
-    for col in range(m):
-        piv = col
-        for i in range(col + 1, m):
-            if abs(w[i, col]) > abs(w[piv, col]):
-                piv = i
-        if w[piv, col] == 0.0 or not math.isfinite(w[piv, col]):
-            return False
-        if piv != col:
-            for q in range(m):
-                w[col, q], w[piv, q] = w[piv, q], w[col, q]
-            r[col], r[piv] = r[piv], r[col]
-        for i in range(col + 1, m):
-            f = w[i, col] / w[col, col]
-            for q in range(col, m):
-                w[i, q] -= f * w[col, q]
-            r[i] -= f * r[col]
-    for col in range(m - 1, -1, -1):
-        s = r[col]
-        for q in range(col + 1, m):
-            s -= w[col, q] * x[q]
-        x[col] = s / w[col, col]
-    for col in range(m):
-        if not math.isfinite(x[col]):
-            return False
-    return True
-
-
-@njit(**_JIT)
-def determinant(a, w):  # pragma: no cover - compiled
-    """det a by elimination with partial pivoting (w: work array); NaN where a is not finite."""
-    m = a.shape[0]
-    w[:, :] = a
-    det = 1.0
-    for col in range(m):
-        piv = col
-        for i in range(col + 1, m):
-            if abs(w[i, col]) > abs(w[piv, col]):
-                piv = i
-        if not math.isfinite(w[piv, col]):
-            return np.nan
-        if w[piv, col] == 0.0:
-            return 0.0
-        if piv != col:
-            for q in range(m):
-                w[col, q], w[piv, q] = w[piv, q], w[col, q]
-            det = -det
-        det *= w[col, col]
-        for i in range(col + 1, m):
-            f = w[i, col] / w[col, col]
-            for q in range(col, m):
-                w[i, q] -= f * w[col, q]
-    return det
 
 
 @njit(**_JIT)
@@ -184,62 +124,6 @@ def newton(p, u, v, c, scale, iter_max, tol, h, jv, step, w, r):  # pragma: no c
         for q in range(m):
             v[q] -= step[q]
         it += 1
-
-
-@njit(**_JIT)
-def conditioning(mode, jv, ju, dscale, root_sign, scaled, w):  # pragma: no cover - compiled
-    """(measure, det J_v) of the conditioning test in force (docs/protocol.md, 4):
-    partitioned |det J_v|; scaled |det(J_v D_v)| / ∏ row norms of [J_u D_u, J_v D_v]; global
-    σ_min of [J_u J_v] with scaled columns and unit rows. For the first two, 0 where the sign
-    of det J_v differs from ``root_sign`` (that of the root configuration; NaN: not known yet).
-    scaled, w: (m, m) work arrays."""
-    m, k = ju.shape
-    if mode == GLOBAL:
-        full = np.empty((m, k + m))
-        for a in range(m):
-            norm = 0.0
-            for b in range(k):
-                full[a, b] = ju[a, b] * dscale[b]
-                norm += full[a, b] * full[a, b]
-            for b in range(m):
-                full[a, k + b] = jv[a, b] * dscale[k + b]
-                norm += full[a, k + b] * full[a, k + b]
-            norm = math.sqrt(norm)
-            for b in range(k + m):
-                full[a, b] /= norm
-        for a in range(m):
-            for b in range(k + m):
-                if not math.isfinite(full[a, b]):
-                    return 0.0, np.nan
-        sv = np.linalg.svd(full)[1]
-        return sv[m - 1], np.nan
-    prod = 1.0
-    for a in range(m):
-        norm = 0.0
-        for b in range(k):
-            x = ju[a, b] * dscale[b]
-            norm += x * x
-        for b in range(m):
-            scaled[a, b] = jv[a, b] * (dscale[k + b] if mode == SCALED else 1.0)
-            norm += (jv[a, b] * dscale[k + b]) ** 2
-        prod *= math.sqrt(norm)
-    det = determinant(scaled, w)
-    kept = math.isnan(root_sign) or _sign(det) == root_sign
-    measure = abs(det) if kept else 0.0
-    if mode == SCALED:
-        measure /= prod
-    return measure, det
-
-
-@njit(**_JIT)
-def _sign(x):  # pragma: no cover - compiled
-    if x > 0:
-        return 1.0
-    if x < 0:
-        return -1.0
-    if x == 0:
-        return 0.0
-    return np.nan
 
 
 @njit(**_JIT)
@@ -323,7 +207,7 @@ def design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constrain
         jac_u(p, u, v, C, ju)
         measure, det = conditioning(mode, jv, ju, dscale, root_sign, jvs, w)
         if pos == 0:
-            root_sign = _sign(det)
+            root_sign = sign(det)
         if measure < cmin:
             cmin = measure
         cm = (measure - eps) / eps if eps > 0 else measure  # ≥ 0 exactly where measure ≥ eps

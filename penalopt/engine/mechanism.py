@@ -37,7 +37,6 @@ from .tree import sequence_tree, tree_order
 
 REDUCERS = {"sum": 0, "mean": 1, "min": 2, "max": 3}
 MODES = {"partitioned": 0, "scaled": 1, "global": 2}
-FD_STEP = 6e-6  # the central differences' relative step (the same rule as the numpy protocol's)
 _LOCK = threading.Lock()  # numba's work-queue layer aborts if two threads launch parallel kernels at once
 _KERNELS: dict[type, object] = {}
 
@@ -144,7 +143,7 @@ class EngineMechanism(Mechanism):
         n = p.shape[0]
         kk, m = self.u.shape[0], int(self.n_dependent)
         s = self.settings
-        settings = np.array([s.iter_max, s.nr_tol, MODES[s.conditioning], self.eps_in_force(), float(need_value), FD_STEP])
+        settings = np.array([s.iter_max, s.nr_tol, MODES[s.conditioning], self.eps_in_force(), float(need_value)])
         out = {"feasible": np.zeros(n, dtype=np.bool_), "code": np.zeros(n, dtype=np.int64),
                "where": np.full(n, -1, dtype=np.int64), "iterations": np.zeros(n, dtype=np.int64),
                "conditioning": np.full(n, np.nan), "margin": np.full(n, np.nan),

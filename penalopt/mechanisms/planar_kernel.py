@@ -14,6 +14,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ..engine.linalg import solve  # x = a⁻¹ b with partial pivoting, False where a is singular
+
 GROUND, CRANK, REVOLUTE, SLIDER, POINT = 0, 1, 2, 3, 4
 DEG = np.pi / 180.0
 
@@ -91,38 +93,6 @@ def _loop(link_a, link_b, lengths, pos, dv, du, h, jv, ju, m):  # pragma: no cov
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _solve(a, b, x, m, w, r):  # pragma: no cover - compiled
-    """x = a⁻¹ b by Gaussian elimination with partial pivoting (w, r: work arrays); False where a is singular."""
-    w[:, :] = a
-    r[:] = b
-    for c in range(m):
-        p = c
-        for i in range(c + 1, m):
-            if abs(w[i, c]) > abs(w[p, c]):
-                p = i
-        if w[p, c] == 0.0 or not np.isfinite(w[p, c]):
-            return False
-        if p != c:
-            for q in range(m):
-                w[c, q], w[p, q] = w[p, q], w[c, q]
-            r[c], r[p] = r[p], r[c]
-        for i in range(c + 1, m):
-            f = w[i, c] / w[c, c]
-            for q in range(c, m):
-                w[i, q] -= f * w[c, q]
-            r[i] -= f * r[c]
-    for c in range(m - 1, -1, -1):
-        s = r[c]
-        for q in range(c + 1, m):
-            s -= w[c, q] * x[q]
-        x[c] = s / w[c, c]
-    for c in range(m):
-        if not np.isfinite(x[c]):
-            return False
-    return True
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
 def continuation(kind, ref_a, ref_b, slot, driven, order, link_a, link_b,
                  xy, dirs, pt, crank_r, crank_phase, lengths, scale, v0, inputs, iter_max, tol):  # pragma: no cover
     """(v, J_v, J_u, converged, iterations) over the K driver values for n designs."""
@@ -172,7 +142,7 @@ def continuation(kind, ref_a, ref_b, slot, driven, order, link_a, link_b,
                     break
                 if it >= iter_max:
                     break
-                if not _solve(jv, h, step, m, work_a, work_b):  # the same step as on h/scale, J_v/scale
+                if not solve(jv, h, step, work_a, work_b):  # the same step as on h/scale, J_v/scale
                     break
                 for q in range(m):
                     vv[q] -= step[q]
@@ -189,7 +159,7 @@ def continuation(kind, ref_a, ref_b, slot, driven, order, link_a, link_b,
                 break
             if i + 1 < kk:
                 # predictor, eq. (8): dv = −J_v⁻¹ J_u du (0 where J_v is singular)
-                if _solve(jv, ju, step, m, work_a, work_b):
+                if solve(jv, ju, step, work_a, work_b):
                     for q in range(m):
                         guess[q] = vv[q] - step[q] * (inputs[i + 1] - u)
                 else:

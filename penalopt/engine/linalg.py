@@ -1,0 +1,130 @@
+"""Compiled linear algebra and conditioning of small dense systems, shared by the engine's kernels.
+
+Mechanism-independent (unlike kernel.py, a template per mechanism), so it is an ordinary
+module, compiled once and cached by numba like any other.
+"""
+
+import math
+
+import numpy as np
+from numba import njit
+
+PARTITIONED, SCALED, GLOBAL = 0, 1, 2  # the conditioning tests, as the settings array gives them
+_JIT = dict(cache=True, nogil=True, error_model="numpy")  # no fastmath: NaN and inf must keep their meaning
+
+
+@njit(**_JIT)
+def solve(a, b, x, w, r):  # pragma: no cover - compiled
+    """x = a⁻¹ b by Gaussian elimination with partial pivoting (w, r: work arrays); False where a
+    is singular (a zero or non-finite pivot) or x is not finite."""
+    m = b.size
+    w[:, :] = a
+    r[:] = b
+    for col in range(m):
+        piv = col
+        for i in range(col + 1, m):
+            if abs(w[i, col]) > abs(w[piv, col]):
+                piv = i
+        if w[piv, col] == 0.0 or not math.isfinite(w[piv, col]):
+            return False
+        if piv != col:
+            for q in range(m):
+                w[col, q], w[piv, q] = w[piv, q], w[col, q]
+            r[col], r[piv] = r[piv], r[col]
+        for i in range(col + 1, m):
+            f = w[i, col] / w[col, col]
+            for q in range(col, m):
+                w[i, q] -= f * w[col, q]
+            r[i] -= f * r[col]
+    for col in range(m - 1, -1, -1):
+        s = r[col]
+        for q in range(col + 1, m):
+            s -= w[col, q] * x[q]
+        x[col] = s / w[col, col]
+    for col in range(m):
+        if not math.isfinite(x[col]):
+            return False
+    return True
+
+
+@njit(**_JIT)
+def determinant(a, w):  # pragma: no cover - compiled
+    """det a by elimination with partial pivoting (w: work array); NaN where a is not finite."""
+    m = a.shape[0]
+    w[:, :] = a
+    det = 1.0
+    for col in range(m):
+        piv = col
+        for i in range(col + 1, m):
+            if abs(w[i, col]) > abs(w[piv, col]):
+                piv = i
+        if not math.isfinite(w[piv, col]):
+            return np.nan
+        if w[piv, col] == 0.0:
+            return 0.0
+        if piv != col:
+            for q in range(m):
+                w[col, q], w[piv, q] = w[piv, q], w[col, q]
+            det = -det
+        det *= w[col, col]
+        for i in range(col + 1, m):
+            f = w[i, col] / w[col, col]
+            for q in range(col, m):
+                w[i, q] -= f * w[col, q]
+    return det
+
+
+@njit(**_JIT)
+def sign(x):  # pragma: no cover - compiled
+    if x > 0:
+        return 1.0
+    if x < 0:
+        return -1.0
+    if x == 0:
+        return 0.0
+    return np.nan
+
+
+@njit(**_JIT)
+def conditioning(mode, jv, ju, dscale, root_sign, scaled, w):  # pragma: no cover - compiled
+    """(measure, det J_v) of the conditioning test in force (docs/protocol.md, 4):
+    partitioned |det J_v|; scaled |det(J_v D_v)| / ∏ row norms of [J_u D_u, J_v D_v]; global
+    σ_min of [J_u J_v] with scaled columns and unit rows. For the first two, 0 where the sign
+    of det J_v differs from ``root_sign`` (that of the root configuration; NaN: not known yet).
+    scaled, w: (m, m) work arrays."""
+    m, k = ju.shape
+    if mode == GLOBAL:
+        full = np.empty((m, k + m))
+        for a in range(m):
+            norm = 0.0
+            for b in range(k):
+                full[a, b] = ju[a, b] * dscale[b]
+                norm += full[a, b] * full[a, b]
+            for b in range(m):
+                full[a, k + b] = jv[a, b] * dscale[k + b]
+                norm += full[a, k + b] * full[a, k + b]
+            norm = math.sqrt(norm)
+            for b in range(k + m):
+                full[a, b] /= norm
+        for a in range(m):
+            for b in range(k + m):
+                if not math.isfinite(full[a, b]):
+                    return 0.0, np.nan
+        sv = np.linalg.svd(full)[1]
+        return sv[m - 1], np.nan
+    prod = 1.0
+    for a in range(m):
+        norm = 0.0
+        for b in range(k):
+            x = ju[a, b] * dscale[b]
+            norm += x * x
+        for b in range(m):
+            scaled[a, b] = jv[a, b] * (dscale[k + b] if mode == SCALED else 1.0)
+            norm += (jv[a, b] * dscale[k + b]) ** 2
+        prod *= math.sqrt(norm)
+    det = determinant(scaled, w)
+    kept = math.isnan(root_sign) or sign(det) == root_sign
+    measure = abs(det) if kept else 0.0
+    if mode == SCALED:
+        measure /= prod
+    return measure, det
