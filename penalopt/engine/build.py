@@ -26,11 +26,12 @@ from types import ModuleType
 from numba import njit
 from numba.core.registry import CPUDispatcher
 
+from .linalg import JIT as JIT_OPTIONS
+
 TEMPLATE = Path(__file__).with_name("kernel.py")
 SHARED = Path(__file__).with_name("linalg.py")  # compiled into every kernel: part of its digest
 REQUIRED = ("initial_guess", "residual", "quantities", "values")
 OPTIONAL = ("jac_v", "jac_u", "residual_scale", "checks", "constraints")
-JIT_OPTIONS = dict(cache=True, nogil=True, error_model="numpy")  # never fastmath: NaN must stay NaN
 _BUILT: dict[str, ModuleType] = {}
 _LOCK = threading.Lock()
 

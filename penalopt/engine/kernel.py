@@ -19,7 +19,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from penalopt.engine.linalg import conditioning, sign, solve
+from penalopt.engine.linalg import JIT, conditioning, sign, solve
 
 # the engine's option slots in the settings array S (float64, built by EngineMechanism)
 S_ITER_MAX, S_TOL, S_MODE, S_EPS, S_NEED_VALUE = 0, 1, 2, 3, 4
@@ -28,10 +28,7 @@ OK, NON_FINITE, CONSTRAINT, NR, CONDITIONING, CHECK = 0, 1, 2, 3, 4, 5
 # reducers of the per-configuration quantities
 SUM, MEAN, MIN, MAX = 0, 1, 2, 3
 
-_JIT = dict(cache=True, nogil=True, error_model="numpy")  # no fastmath: NaN and inf must keep their meaning
-
-
-@njit(**_JIT)
+@njit(**JIT)
 def _central_differences(p, u, v, c, out, wrt_u):  # pragma: no cover - compiled
     """∂h/∂v (or ∂h/∂u with wrt_u) by central differences, step 6e-6·max(1, |x_j|) (about the
     cube root of ε, the numpy protocol's rule)."""
@@ -57,27 +54,27 @@ def _central_differences(p, u, v, c, out, wrt_u):  # pragma: no cover - compiled
             out[r, j] = (hp[r] - hm[r]) / (2.0 * step)
 
 
-@njit(**_JIT)
+@njit(**JIT)
 def _fd_jac_v(p, u, v, c, out):  # pragma: no cover - compiled
     _central_differences(p, u, v, c, out, False)
 
 
-@njit(**_JIT)
+@njit(**JIT)
 def _fd_jac_u(p, u, v, c, out):  # pragma: no cover - compiled
     _central_differences(p, u, v, c, out, True)
 
 
-@njit(**_JIT)
+@njit(**JIT)
 def _unit_scale(p, c, out):  # pragma: no cover - compiled
     out[:] = 1.0
 
 
-@njit(**_JIT)
+@njit(**JIT)
 def _nothing(p, c, out):  # pragma: no cover - compiled
     pass
 
 
-@njit(**_JIT)
+@njit(**JIT)
 def _no_checks(p, u, v, jv, ju, c, out):  # pragma: no cover - compiled
     pass
 
@@ -93,7 +90,7 @@ checks = user_checks if user_checks is not None else _no_checks  # noqa: F821
 constraints = user_constraints if user_constraints is not None else _nothing  # noqa: F821
 
 
-@njit(**_JIT)
+@njit(**JIT)
 def newton(p, u, v, c, scale, iter_max, tol, h, jv, step, w, r):  # pragma: no cover - compiled
     """Newton–Raphson in place on v (eq. 11) on the scaled residual: (converged, updates).
 
@@ -126,7 +123,7 @@ def newton(p, u, v, c, scale, iter_max, tol, h, jv, step, w, r):  # pragma: no c
         it += 1
 
 
-@njit(**_JIT)
+@njit(**JIT)
 def design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints,
            feasible, code, where, iters, cond_min, margin, raw, V, IT):  # pragma: no cover - compiled
     """Everything of design d (one row of each output)."""
@@ -260,7 +257,7 @@ def design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constrain
         margin[d] = least if least < 0 else np.nan
 
 
-@njit(parallel=True, **_JIT)
+@njit(parallel=True, **JIT)
 def run_parallel(P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints,
                  feasible, code, where, iters, cond_min, margin, raw, V, IT):  # pragma: no cover - compiled
     """``design`` for every row of P, designs shared among numba's threads."""
@@ -269,7 +266,7 @@ def run_parallel(P, C, U, parent, order, dscale, S, reducers, n_checks, n_constr
                feasible, code, where, iters, cond_min, margin, raw, V, IT)
 
 
-@njit(**_JIT)
+@njit(**JIT)
 def run_serial(P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints,
                feasible, code, where, iters, cond_min, margin, raw, V, IT):  # pragma: no cover - compiled
     """The same, on the calling thread (a forked child, or a batch of one)."""

@@ -10,10 +10,10 @@ import numpy as np
 from numba import njit
 
 PARTITIONED, SCALED, GLOBAL = 0, 1, 2  # the conditioning tests, as the settings array gives them
-_JIT = dict(cache=True, nogil=True, error_model="numpy")  # no fastmath: NaN and inf must keep their meaning
+JIT = dict(cache=True, nogil=True, error_model="numpy")  # the engine's numba options; never fastmath: NaN must stay NaN
 
 
-@njit(**_JIT)
+@njit(**JIT)
 def solve(a, b, x, w, r):  # pragma: no cover - compiled
     """x = a⁻¹ b by Gaussian elimination with partial pivoting (w, r: work arrays); False where a
     is singular (a zero or non-finite pivot) or x is not finite."""
@@ -47,7 +47,7 @@ def solve(a, b, x, w, r):  # pragma: no cover - compiled
     return True
 
 
-@njit(**_JIT)
+@njit(**JIT)
 def determinant(a, w):  # pragma: no cover - compiled
     """det a by elimination with partial pivoting (w: work array); NaN where a is not finite."""
     m = a.shape[0]
@@ -74,7 +74,7 @@ def determinant(a, w):  # pragma: no cover - compiled
     return det
 
 
-@njit(**_JIT)
+@njit(**JIT)
 def sign(x):  # pragma: no cover - compiled
     if x > 0:
         return 1.0
@@ -85,7 +85,7 @@ def sign(x):  # pragma: no cover - compiled
     return np.nan
 
 
-@njit(**_JIT)
+@njit(**JIT)
 def conditioning(mode, jv, ju, dscale, root_sign, scaled, w):  # pragma: no cover - compiled
     """(measure, det J_v) of the conditioning test in force (docs/protocol.md, 4):
     partitioned |det J_v|; scaled |det(J_v D_v)| / ∏ row norms of [J_u D_u, J_v D_v]; global

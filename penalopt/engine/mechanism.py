@@ -53,7 +53,6 @@ class EngineMechanism(Mechanism):
     constraint_names: ClassVar[tuple[str, ...]] = ()
     constraint_code: ClassVar[str] = "design_constraint"
     reducers: ClassVar[tuple[str, ...]] = ()  # one per quantity: sum, mean, min or max over the configurations
-    compiled = True  # for listings: this mechanism runs compiled
     # batches smaller than this run on the calling thread: waking numba's threads costs more than
     # they save on a few designs of a light mechanism (measured on the slider-crank example, 72
     # configurations: 10 designs took 2.7× longer threaded than serial on a loaded 2-core machine)
