@@ -191,6 +191,35 @@ def test_stroke_against_the_continuous_closed_form():
     assert np.all(res.value <= stroke + 1e-9)  # sampled extremes never exceed the true ones
 
 
+class FromHalfTurn(Engine):
+    """The same mechanism followed from θ = 180° both ways round (a tree, not a sequence)."""
+
+    def tree(self):
+        k = self.u.shape[0]
+        return grid_tree((k,), (k // 2,))
+
+
+def test_a_tree_gives_the_same_closure_and_the_first_failure_in_tree_order():
+    s = AssemblySettings()
+    seq, tree = Engine("stroke", s), FromHalfTurn("stroke", s)
+    assert tree.order[:5].tolist() == [36, 35, 37, 34, 38]  # breadth-first from home, both ways round
+    x = random_designs(300, seed=8)
+    x = x[x[:, 1] > x[:, 0] + np.abs(x[:, 2])]  # designs that assemble: the same branch from either root
+    ra, rb = seq.evaluate(x), tree.evaluate(x)
+    assert np.array_equal(ra.feasible, rb.feasible) and 0 < ra.feasible.sum() < len(x)
+    # the same loop closed from another root: roots agree to Newton–Raphson's tolerance
+    np.testing.assert_allclose(rb.raw_value, ra.raw_value, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(rb.margin, ra.margin, rtol=0, atol=1e-8)
+    # where the transmission check fails, the reason names the first failing crank angle in the
+    # tree's order, from the closed form sin φ = (e − r sin θ)/l
+    th = np.radians(tree.u[:, 0])
+    fails = np.abs(x[:, 2:3] - x[:, :1] * np.sin(th)) / x[:, 1:2] > np.cos(np.radians(MU_MIN))  # (n, K)
+    for i in np.flatnonzero(~rb.feasible):
+        first = tree.order[np.argmax(fails[i, tree.order])]
+        assert rb.reason[i] == f"transmission_below_min@{tree.labels[first]}"
+        assert rb.fail_index[i] == first
+
+
 # -- the penalised objective on the engine ----------------------------------------------------
 def test_the_penalised_objective_is_the_same_on_both_and_the_margin_saves_model_calls():
     from penalopt.config import load_study
