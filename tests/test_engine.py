@@ -282,6 +282,24 @@ def test_a_mechanism_without_its_required_functions_is_refused():
         MissingValues("stroke", AssemblySettings())
 
 
+def test_a_copy_of_the_plug_in_file_runs_in_a_new_process(request):
+    # a copy is another module; numba's cached kernel of the original imports the original's module
+    # when it is loaded, so the copy must get its own kernel (a fixed folder: compiled once, then cached)
+    import shutil
+    import subprocess
+    import sys
+
+    folder = request.config.cache.mkdir("engine-plugin-copy")
+    shutil.copy(FILE, folder / FILE.name)
+    here = Engine("stroke", AssemblySettings()).evaluate(np.array([[30.0, 150.0, 10.0]]))  # the original's kernel
+    code = ("import sys, numpy as np; from penalopt.mechanisms import MECHANISMS, AssemblySettings; "
+            "m = MECHANISMS.resolve('SliderStrokeEngine', file=sys.argv[1])('stroke', AssemblySettings()); "
+            "print(repr(float(m.evaluate(np.array([[30.0, 150.0, 10.0]])).value[0])))")
+    done = subprocess.run([sys.executable, "-c", code, str(folder / FILE.name)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert float(done.stdout.strip().splitlines()[-1]) == here.value[0]  # the same code on the same machine
+
+
 def _worker_evaluate(x):
     m = Engine("stroke", AssemblySettings())
     res = m.evaluate(x)

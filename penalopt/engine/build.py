@@ -76,14 +76,17 @@ def cache_dir() -> Path | None:
 
 
 def _source_digest(fn) -> str | None:
-    """A digest of the file that defines fn (so that its helpers count too), or of its own source;
-    None where Python has neither (a function made by exec)."""
+    """A digest of the file that defines fn (so that its helpers count too), or of its own source,
+    with the module's name (numba's cached code imports the modules of the functions it compiled
+    in, so a copy of a plug-in file, which is another module, needs its own kernel); None where
+    Python has no source (a function made by exec)."""
     py = getattr(fn, "py_func", fn)
+    where = f"{py.__module__}:{py.__qualname__}"
     try:
         path = inspect.getsourcefile(py)
         if path and Path(path).is_file():
-            return hashlib.sha256(Path(path).read_bytes()).hexdigest() + ":" + py.__qualname__
-        return hashlib.sha256(inspect.getsource(py).encode()).hexdigest()
+            return hashlib.sha256(Path(path).read_bytes()).hexdigest() + "@" + where
+        return hashlib.sha256(inspect.getsource(py).encode()).hexdigest() + "@" + where
     except (OSError, TypeError):
         return None
 
