@@ -47,12 +47,15 @@ def jit(fn=None, **options):
 
 
 def compiled(fn):
-    """fn as a numba dispatcher: as given if it is one, else compiled with the engine's options."""
+    """fn as a numba dispatcher: as given if it is one, else compiled with the engine's options but
+    not cached on its own: it is compiled into the kernel, which is cached (and numba's cache of a
+    function, found by its file's content, would follow a copy of the file to where it no longer
+    imports)."""
     if isinstance(fn, CPUDispatcher):
         if fn.targetoptions.get("fastmath"):
             raise ValueError(f"{fn.__name__} is compiled with fastmath, which the engine refuses")
         return fn
-    return jit(fn)
+    return jit(fn, cache=False)
 
 
 def cache_dir() -> Path | None:
