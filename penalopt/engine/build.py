@@ -7,7 +7,8 @@ kernel.py, named after a digest of what the compilation depends on (the template
 linalg.py, the source files of the mechanism's functions, which optional functions it gives), loaded with those
 globals bound. A second process (a new run, a spawned worker) finds the same file and numba
 loads the kernel from its cache instead of compiling it; a changed plug-in file has another
-digest, so a stale kernel is never loaded. The file is written once, atomically, so that
+digest (as does the same file at another path, another module, whose name numba's cached
+code records), so a stale kernel is never loaded. The file is written once, atomically, so that
 workers starting together never read half of it.
 """
 
