@@ -10,8 +10,8 @@ The same mechanism is written twice: ``SliderStroke`` on the numpy protocol (a b
 and ``SliderStrokeEngine`` as compiled scalar functions (penalopt.engine; the check returns a
 margin, l·(cos μ_min − |sin φ|) in mm, so that the border search interpolates instead of
 bisecting). As l·sin φ = e − r sin θ, that margin is linear in the design at each crank angle:
-interpolation finds its zero in about one step, where μ − μ_min (a square root near μ = 0)
-would need several.
+interpolation finds its zero in about one step, where μ − μ_min, curved in the design, takes
+about three calls more per infeasible design.
 tests/test_engine.py holds the two equal.
 """
 
