@@ -201,7 +201,7 @@ def bench_mainjob(rep, quick: bool) -> None:
 
     import pandas as pd
 
-    from benchmarks.run import CONFIGS, run_child, verdict, warm_cache
+    from benchmarks.common import CONFIGS, run_child, verdict, warm_cache
 
     sec = "10 main job"
     evals = 2000 if quick else 20000
@@ -242,7 +242,7 @@ def ga_border_run(generations: int, cheap: bool) -> dict:
     from penalopt.api import study_from
     from penalopt.study import check_reference, run_study
 
-    from benchmarks.run import CONFIGS
+    from benchmarks.common import CONFIGS
 
     study = study_from(CONFIGS / "hunt-ga.yaml", overrides=[
         "optimizer.population=200", f"optimizer.max_generations={generations}", "optimizer.stall_generations=null",
@@ -275,7 +275,7 @@ def ga_border_run(generations: int, cheap: bool) -> dict:
 
 def bench_border(rep, quick: bool) -> None:
     """The border search on the paper GA, model calls alone beside the cheap-margin search, one run."""
-    from benchmarks.run import verdict
+    from benchmarks.common import verdict
 
     sec = "12 border search"
     gens = 8 if quick else 60

@@ -62,7 +62,7 @@ def rates(objectives: dict[str, object], x: np.ndarray, n_single: int, repeats: 
 
 
 def bench_protocol(rep, quick: bool) -> None:
-    from benchmarks.run import fmt_rate
+    from benchmarks.common import fmt_rate
 
     sec = "7 protocol"
     n_batch, n_single, repeats = 200, (10 if quick else 40), (3 if quick else 7)

@@ -101,7 +101,7 @@ def _spread(values) -> str:
 def bench_yardstick(rep, quick: bool) -> None:
     import numba
 
-    from benchmarks.run import designs_near, fmt_rate, hunt_study, verdict
+    from benchmarks.common import designs_near, fmt_rate, hunt_study, verdict
     from penalopt.mechanisms.base import AssemblySettings
     from penalopt.mechanisms.hunt import HuntPlatform
 
@@ -222,7 +222,7 @@ def _to_target_cma(study, seed: int, cap: int, popsize: int | None,
 
 
 def bench_cma(rep, quick: bool) -> None:
-    from benchmarks.run import hunt_study
+    from benchmarks.common import hunt_study
 
     sec = "9 cma vs es"
     try:
