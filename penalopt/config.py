@@ -103,7 +103,8 @@ class _Strict(BaseModel):
 class MechanismSpec(_Strict):
     name: str  # a registered name, module:Class, an entry point, or the class's name in ``file``
     file: str | None = None  # a Python file defining the mechanism, relative to the study file
-    objective: str
+    objective: str | None = None  # one objective, or …
+    objectives: list[str] | None = None  # … several: a multi-objective study (multiobjective.py)
     options: dict[str, Any] = Field(default_factory=dict)
 
 
@@ -115,7 +116,9 @@ class BoundSpec(_Strict):
 
 class PenaltySpec(_Strict):
     G: dict[str, float] = Field(description="the feasible reference design: every bisection runs from G towards the design")
-    slope: float = Field(100.0, ge=0, description="s, objective units per unit of distance past the border")
+    slope: float | dict[str, float] = Field(
+        100.0, description="s ≥ 0, objective units per unit of distance past the border; several objectives: one "
+        "number for all or a mapping objective → s")
     eps: dict[str, float] = Field(default_factory=dict, description="the mechanism's thresholds ε (defaults where left out)")
     iter_max: int = Field(20, ge=1, le=10_000, description="Newton–Raphson cap iter_M: a solve converges in fewer updates")
     nr_tol: float = Field(1e-10, gt=0, description="Newton–Raphson tolerance on the scaled residual")
@@ -144,6 +147,9 @@ class StudySpec(_Strict):
     seed: int = Field(0, ge=0, le=2**63 - 1)
     output: str = "results"
     workers: int = Field(1, ge=1, le=1024)
+    # multi-objective studies: the point the hypervolume is measured from (objective → value, each
+    # in its own sense and unit); default f(G)
+    hypervolume_reference: dict[str, float] | None = None
 
     @field_validator("optimizer")
     @classmethod
@@ -229,9 +235,7 @@ def validate_study(data: dict[str, Any], *, file: str) -> StudySpec:
 
     mname = spec.mechanism.name
     mech = resolve_mechanism(spec, file=file)
-    if spec.mechanism.objective not in mech.objectives:
-        raise ConfigError(f"unknown objective {spec.mechanism.objective!r} for {mname}; allowed: {', '.join(mech.objectives)}",
-                          file=file, field="mechanism.objective")
+    _check_objectives(spec, mech, file)
     resolve_option_paths(spec, mech, file=file)
     try:
         parameters = mech.parameters_for(mech.validate_options(spec.mechanism.options))
@@ -286,6 +290,50 @@ def validate_study(data: dict[str, Any], *, file: str) -> StudySpec:
     return spec
 
 
+def _check_objectives(spec: StudySpec, mech: type, file: str) -> None:
+    """One objective or a list of several, each the mechanism's; the slope and the hypervolume's
+    reference point fit them."""
+    m, allowed = spec.mechanism, ", ".join(mech.objectives)
+    if (m.objective is None) == (m.objectives is None):
+        raise ConfigError("give either objective (one name) or objectives (a list of two or more); allowed: " + allowed,
+                          file=file, field="mechanism.objective")
+    names = [m.objective] if m.objectives is None else m.objectives
+    where = "mechanism.objective" if m.objectives is None else "mechanism.objectives"
+    for i, name in enumerate(names):
+        if name not in mech.objectives:
+            at = where if m.objectives is None else f"{where}[{i}]"
+            raise ConfigError(f"unknown objective {name!r} for {m.name}{_suggest(name, mech.objectives)}; allowed: {allowed}",
+                              file=file, field=at)
+    if m.objectives is not None and (len(names) < 2 or len(set(names)) != len(names)):
+        raise ConfigError(f"needs two or more different objectives (got {names}); for one, write objective: NAME",
+                          file=file, field=where)
+    slope = spec.penalty.slope
+    slopes = slope if isinstance(slope, dict) else {n: slope for n in names}
+    if isinstance(slope, dict) and sorted(slope) != sorted(names):
+        raise ConfigError(f"a mapping of slopes must name each objective once: {', '.join(names)} (got "
+                          f"{', '.join(slope) or 'none'})", file=file, field="penalty.slope")
+    for name, s in slopes.items():
+        if not s >= 0:
+            raise ConfigError(f"must be ≥ 0 (got {s})", file=file,
+                              field=f"penalty.slope.{name}" if isinstance(slope, dict) else "penalty.slope")
+    ref = spec.hypervolume_reference
+    if ref is not None and (m.objectives is None or sorted(ref) != sorted(names)):
+        raise ConfigError("a point in objective space for multi-objective studies: one value per objective of "
+                          f"mechanism.objectives ({', '.join(names)})", file=file, field="hypervolume_reference")
+    if m.objectives is not None:
+        p = spec.penalty
+        for key, value, wanted in (("strategy", p.strategy, "border"), ("extension", p.extension, "linear"),
+                                   ("reference_update", p.reference_update, "fixed")):
+            if value != wanted:
+                raise ConfigError(f"a multi-objective study uses {key}: {wanted} (got {value})", file=file,
+                                  field=f"penalty.{key}")
+
+
+def objective_names(spec: StudySpec) -> list[str]:
+    """The objectives a study names, one or several."""
+    return [spec.mechanism.objective] if spec.mechanism.objectives is None else list(spec.mechanism.objectives)
+
+
 def resolve_mechanism(spec: StudySpec, *, file: str = "") -> type:
     """The mechanism class a study names (registered, module:Class, entry point or file)."""
     base_dir = Path(file).parent if file else None
@@ -330,6 +378,12 @@ def _kind(value: Any) -> str:
 def _check_strategy(spec: StudySpec, optimizer: type, file: str) -> None:
     """The constraint strategy, the moving G and the optimiser must fit together."""
     p = spec.penalty
+    multi = spec.mechanism.objectives is not None
+    if multi != bool(getattr(optimizer, "multi_objective", False)):
+        kind = "several objectives" if multi else "one objective"
+        fit = sorted(n for n, c in OPTIMIZERS.items() if bool(getattr(c, "multi_objective", False)) == multi)
+        raise ConfigError(f"{optimizer.name} does not optimise {kind}; with {kind} use: {', '.join(fit)}", file=file,
+                          field="optimizer.name")
     rank_based = bool(getattr(optimizer, "rank_based", False))
     if p.strategy in ("static", "deb") and p.bound is None:
         raise ConfigError(f"the {p.strategy} strategy needs a bound: a value no better than any feasible design's",

@@ -32,6 +32,8 @@ EVALUATIONS = "evaluations.csv"
 HISTORY = "history.csv"
 STUDY_COPY = "study.yaml"
 REFERENCES = "references.csv"  # only where G moves (penalty.reference_update)
+HISTORY_COLUMNS = ["iteration", "evaluations", "best_value", "wall_s"]
+FRONT = "front.csv"  # only for multi-objective studies: the feasible non-dominated designs
 
 
 def atomic_write(path: Path, write: Callable[[BinaryIO], None]) -> None:
@@ -136,7 +138,7 @@ def claim_run_folder(folder: Path, *, exact: bool, force: bool = False) -> Path:
                 if not cand.is_dir():
                     raise OutputError(f"output folder {cand} exists and is not a folder") from None
                 if force or not any(cand.iterdir()):
-                    for name in (SUMMARY, EVALUATIONS, HISTORY, STUDY_COPY, REFERENCES):
+                    for name in (SUMMARY, EVALUATIONS, HISTORY, STUDY_COPY, REFERENCES, FRONT):
                         (cand / name).unlink(missing_ok=True)
                     return cand
                 raise OutputError(f"output folder {cand} already holds a run; pick another --out, or pass --force to replace it") from None
@@ -185,7 +187,10 @@ class Journal:
     state is pickled: the CSV rows are the state, and any optimiser resumes.
     """
 
-    def __init__(self, folder: Path | None, names: list[str], *, resume: bool = False, references: bool = False):
+    history_columns = HISTORY_COLUMNS  # a multi-objective journal adds its own
+
+    def __init__(self, folder: Path | None, names: list[str], *, resume: bool = False, references: bool = False,
+                 spec: list[Column] | None = None):
         self.folder = Path(folder) if folder is not None else None
         self.names = names
         # a moving G: each G in references.csv, the one in force in a last column of evaluations.csv
@@ -193,7 +198,7 @@ class Journal:
         self.references: list[tuple[np.ndarray, float]] = []
         self._kept_references: list[str] = []
         self._ref_fh = None
-        self.spec = evaluation_spec(names, references=references)
+        self.spec = spec if spec is not None else evaluation_spec(names, references=references)
         self.n = 0
         self.batches = 0
         self.model_calls = 0
@@ -228,7 +233,7 @@ class Journal:
             self._ref_fh = open(self.folder / REFERENCES, mode, encoding="utf-8", newline="")
         if not resume:
             self._eval.writerow([c.header for c in self.spec])
-            self._hist.writerow(HISTORY_COLUMNS)
+            self._hist.writerow(self.history_columns)
             if self._ref_fh is not None:
                 csv.writer(self._ref_fh, lineterminator="\n").writerow(reference_columns(names))
             self.flush()
@@ -238,7 +243,7 @@ class Journal:
         """Cut both files back to the last completed iteration and read the batches before it."""
         hist_path, eval_path = self.folder / HISTORY, self.folder / EVALUATIONS
         hist_lines = _complete_lines(hist_path)
-        if not hist_lines or hist_lines[0] != ",".join(HISTORY_COLUMNS):
+        if not hist_lines or hist_lines[0] != ",".join(self.history_columns):
             raise OutputError(f"{hist_path}: missing or not a penalopt history; cannot resume")
         rows = [line.split(",") for line in hist_lines[1:]]
         last_iter = int(rows[-1][0]) if rows else 0
@@ -310,6 +315,13 @@ class Journal:
                 self._eval.writerows(rows)
         codes = np.where(batch.feasible, "feasible", np.array([reason_code(r) for r in batch.reason], dtype=object))
         self.outcomes.update(codes.tolist())
+        self._track_best(batch)
+        self.n += len(batch)
+        self.batches += 1
+        self.model_calls += int(batch.model_calls.sum())
+
+    def _track_best(self, batch: EvaluationBatch) -> None:
+        """Keep the best record seen (a multi-objective journal keeps its front instead)."""
         costs = np.where(np.isfinite(batch.cost), batch.cost, np.inf)
         j = int(np.argmin(costs))
         if costs[j] < self._best_cost:
@@ -323,20 +335,21 @@ class Journal:
                 "evaluation": self.n + j,
                 "iteration": self.iteration + 1,
             }
-        self.n += len(batch)
-        self.batches += 1
-        self.model_calls += int(batch.model_calls.sum())
 
     def write_iteration(self, iteration: int, evaluations: int, best_value: float, wall_s: float) -> None:
         replayed = iteration <= self.replay_iterations
         self.iteration = iteration
         if not replayed:
-            row = [str(iteration), str(evaluations), _fmt(best_value), _fmt(round(wall_s, 6))]
+            row = [str(iteration), str(evaluations), _fmt(best_value), _fmt(round(wall_s, 6))] + self._history_extra()
             if self.folder is None:
                 self._history.append(row)
             else:
                 self._hist.writerow(row)
         self.flush()
+
+    def _history_extra(self) -> list[str]:
+        """Cells a subclass adds to each history row, after the columns of HISTORY_COLUMNS."""
+        return []
 
     def _files(self) -> list:
         return [fh for fh in (self._eval_fh, self._hist_fh, self._ref_fh) if fh is not None]
@@ -376,7 +389,8 @@ class Journal:
     def history_frame(self) -> pd.DataFrame:
         if self.folder is not None:
             return read_history(self.folder)
-        return _frame(self._history, [Column(h, h, "float" if h in ("best_value", "wall_s") else "int") for h in HISTORY_COLUMNS])
+        return _frame(self._history, [Column(h, h, "float" if h in ("best_value", "wall_s", "hypervolume") else "int")
+                                      for h in self.history_columns])
 
 
 def _frame(rows: list[list[str]], spec: list[Column]) -> pd.DataFrame:
@@ -395,8 +409,13 @@ def read_evaluations(folder: Path) -> pd.DataFrame:
     if not lines:
         raise OutputError(f"{path}: missing or empty")
     header = next(csv.reader([lines[0]]))
-    names = [h for h in header[3:header.index("value")]] if "value" in header else []
-    spec = evaluation_spec(names, references=header[-1:] == ["reference"])
+    objectives = [h[len("value_"):] for h in header if h.startswith("value_")]
+    if "value" not in header and objectives:  # a multi-objective journal: one value column per objective
+        names = header[3:header.index(f"value_{objectives[0]}")]
+        spec = multi_evaluation_spec(names, objectives)
+    else:
+        names = [h for h in header[3:header.index("value")]] if "value" in header else []
+        spec = evaluation_spec(names, references=header[-1:] == ["reference"])
     if header != [c.header for c in spec]:
         raise OutputError(f"{path}: not a penalopt evaluations journal (unexpected columns)")
     return _frame([r for r in csv.reader(lines[1:]) if len(r) == len(spec)], spec)
@@ -467,6 +486,24 @@ def evaluation_spec(names: Iterable[str], *, references: bool = False) -> list[C
             + ([Column("reference", None, "int")] if references else []))
 
 
+def multi_evaluation_spec(names: Iterable[str], objectives: Iterable[str]) -> list[Column]:
+    """evaluations.csv of a multi-objective study: value, raw value, cost and f(B') per objective
+    (``value_<objective>`` …; the (n, m) fields of the batch, one column per objective)."""
+    names, objectives = list(names), list(objectives)
+
+    def per(prefix: str, field: str) -> list[Column]:
+        return [Column(f"{prefix}_{o}", field, "float", j) for j, o in enumerate(objectives)]
+
+    return ([Column("evaluation", None, "int"), Column("batch", None, "int"), Column("iteration", None, "int")]
+            + [Column(n, "designs", "float", j) for j, n in enumerate(names)]
+            + per("value", "value") + per("raw_value", "raw_value") + per("cost", "cost")
+            + [Column("feasible", "feasible", "bool"), Column("reason", "reason", "str"),
+               Column("distance", "distance", "float")]
+            + [Column(f"border_{n}", "border", "float", j) for j, n in enumerate(names)]
+            + per("border_value", "border_value")
+            + [Column("nr_iterations", "nr_iterations", "int"), Column("model_calls", "model_calls", "int")])
+
+
 def reference_columns(names: Iterable[str]) -> list[str]:
     """references.csv: each G, the iteration after which it was set and its first evaluation."""
     return ["reference", "iteration", "evaluation"] + list(names) + ["value"]
@@ -531,8 +568,6 @@ def _batch_from_columns(chunk: list[list[str]], spec: list[Column]) -> Evaluatio
         fields[name] = np.stack([parts[j] for j in range(len(parts))], axis=1)
     return EvaluationBatch(**fields)
 
-
-HISTORY_COLUMNS = ["iteration", "evaluations", "best_value", "wall_s"]
 
 
 # -- reading run folders (the one place that knows their layout) ----------------------

@@ -13,6 +13,7 @@ Nothing here knows a mechanism or an optimiser by name.
 
 from __future__ import annotations
 
+import functools
 import platform
 import signal
 import sys
@@ -146,6 +147,7 @@ class RunOutcome:
 def execute(study, journal: Journal, *, progress: ProgressFn | None = None) -> RunOutcome:
     """Run the study's optimiser on its penalised objective, recording into ``journal``."""
     sense = 1.0 if study.mechanism.objective.sense == "min" else -1.0
+    multi = getattr(study, "multi", None)  # several objectives: costs (n, m), the front's hypervolume as best
     evaluate = study.objective
     pool = None
     if study.spec.workers > 1:
@@ -168,8 +170,10 @@ def execute(study, journal: Journal, *, progress: ProgressFn | None = None) -> R
                                  rec.wall_s, rec.iteration <= journal.replay_iterations))
 
     offset = journal.replay_wall_s  # wall time already spent before a resume
-    problem = Problem(EvaluationChain(evaluate, journal, stop, reference), study.lower, study.upper, study.x0, study.termination,
-                      sense=sense, on_iteration=on_iteration, clock=lambda: time.perf_counter() + offset)
+    make_problem = Problem if multi is None else functools.partial(multi.problem, journal=journal)
+    problem = make_problem(EvaluationChain(evaluate, journal, stop, reference), study.lower, study.upper, study.x0,
+                           study.termination, sense=sense, on_iteration=on_iteration,
+                           clock=lambda: time.perf_counter() + offset)
     optimizer = study.optimizer_class(study.optimizer_options)
     rng = np.random.default_rng(study.spec.seed)
     t0 = time.perf_counter() - offset

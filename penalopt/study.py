@@ -40,6 +40,7 @@ class Study:
     optimizer_class: type
     optimizer_options: OptimizerOptions
     termination: Termination
+    multi: Any = None  # multiobjective.MultiObjectiveSetup where the study names several objectives
 
     @property
     def names(self) -> list[str]:
@@ -127,6 +128,8 @@ def build_study(spec: StudySpec, *, file: str = "") -> Study:
     cls = resolve_mechanism(spec, file=file)
     settings = AssemblySettings(iter_max=spec.penalty.iter_max, nr_tol=spec.penalty.nr_tol, eps=dict(spec.penalty.eps),
                                 conditioning=spec.penalty.conditioning)
+    if spec.mechanism.objectives is not None:
+        return _build_multi(spec, file, cls, settings)
     try:
         mechanism = cls(spec.mechanism.objective, settings, spec.mechanism.options)
     except MechanismOptionError as exc:
@@ -142,12 +145,40 @@ def build_study(spec: StudySpec, *, file: str = "") -> Study:
     g = np.array([spec.penalty.G[n] for n in names])
     x0 = np.array([(spec.start or spec.penalty.G)[n] for n in names])
     p = spec.penalty
-    penalty = PenaltySettings(reference=g, slope=p.slope, extension=p.extension, bound=p.bound, distance=p.distance,
+    slope = next(iter(p.slope.values())) if isinstance(p.slope, dict) else p.slope  # {objective: s}
+    penalty = PenaltySettings(reference=g, slope=slope, extension=p.extension, bound=p.bound, distance=p.distance,
                               bisection_tol=p.bisection_tol, max_bisections=p.max_bisections, strategy=p.strategy)
     objective = PenalisedObjective(mechanism, lower, upper, penalty)
     options, termination = split_optimizer(spec, file=file)
     return Study(spec, file, mechanism, objective, lower, upper, x0, resolve_optimizer(spec, file=file), options,
                  termination)
+
+
+def _build_multi(spec: StudySpec, file: str, cls: type, settings: AssemblySettings) -> Study:
+    """build_study for a study with several objectives (multiobjective.py)."""
+    from .multiobjective import build_multi
+
+    p = spec.penalty
+    names = [q.name for q in cls.parameters_for(cls.validate_options(spec.mechanism.options))]
+    lower = np.array([spec.parameters[n].lower for n in names])
+    upper = np.array([spec.parameters[n].upper for n in names])
+    g = np.array([p.G[n] for n in names])
+    x0 = np.array([(spec.start or p.G)[n] for n in names])
+    penalty = PenaltySettings(reference=g, slope=0.0, extension=p.extension, bound=p.bound, distance=p.distance,
+                              bisection_tol=p.bisection_tol, max_bisections=p.max_bisections, strategy=p.strategy)
+    try:
+        multi = build_multi(cls, list(spec.mechanism.objectives), settings, spec.mechanism.options, lower, upper,
+                            penalty, p.slope, spec.hypervolume_reference)
+    except MechanismOptionError as exc:
+        where = f"mechanism.options.{exc.option}" if exc.option else "mechanism.options"
+        raise ConfigError(str(exc), file=file, field=where) from None
+    except MechanismContractError as exc:
+        raise ConfigError(str(exc), file=file, field="mechanism.name") from None
+    except (ValueError, TypeError) as exc:
+        raise ConfigError(str(exc), file=file, field="mechanism.options") from None
+    options, termination = split_optimizer(spec, file=file)
+    return Study(spec, file, multi.objective.mechanism, multi.objective, lower, upper, x0,
+                 resolve_optimizer(spec, file=file), options, termination, multi)
 
 
 def check_reference(study: Study) -> float:
@@ -156,6 +187,8 @@ def check_reference(study: Study) -> float:
         f_g = study.objective.reference_value()
         # a batch of two as well: a plug-in right for one design may still ignore the batch axis
         study.objective.assess(np.repeat(study.objective.reference[None, :], 2, axis=0))
+        if study.multi is not None:
+            study.multi.objective.reference_values()
         return f_g
     except AssemblyError as exc:
         raise ConfigError(f"{exc}; G must be a design that assembles", file=study.file, field="penalty.G") from None
@@ -200,6 +233,11 @@ def resolved_settings(study: Study) -> dict[str, Any]:
     else:
         spec["mechanism"].pop("file", None)
     spec["penalty"]["eps"] = dict(study.mechanism.eps)
+    for key in ("objective", "objectives"):  # the one of the two the study gives
+        if spec["mechanism"].get(key) is None:
+            spec["mechanism"].pop(key, None)
+    if spec.get("hypervolume_reference") is None:
+        spec.pop("hypervolume_reference", None)
     for key, default in _LATER_PENALTY_DEFAULTS.items():
         if spec["penalty"].get(key) == default:
             spec["penalty"].pop(key)  # at its default: kept out, so runs compare with those made before it existed
@@ -245,13 +283,20 @@ def run_study(study: Study, folder: Path | None = None, *, force: bool = False, 
         folder = claim_run_folder(Path(folder) if folder is not None else study.default_run_folder(), exact=exact,
                                   force=force)
         atomic_write_text(folder / STUDY_COPY, yaml.safe_dump(jsonable(settings), sort_keys=False, allow_unicode=True))
-    journal = Journal(folder, study.names, resume=resume,
-                      references=study.spec.penalty.reference_update == "best_feasible")
+    if study.multi is None:
+        journal = Journal(folder, study.names, resume=resume,
+                          references=study.spec.penalty.reference_update == "best_feasible")
+    else:
+        journal = study.multi.journal(folder, study.names, resume=resume)
     outcome = execute(study, journal, progress=progress)
     summary = build_summary(study, journal, settings, f_g, outcome)
+    if study.multi is not None:
+        summary.update(study.multi.summary(journal, study.names))
     try:
         journal.close()
         if folder is not None:
+            if study.multi is not None:
+                study.multi.write_front(folder, journal, study.names)
             atomic_write_json(folder / SUMMARY, summary)
     except OSError:
         if outcome.status == "completed":
