@@ -27,5 +27,6 @@ optimizer:
   name: nsga2
   pop_size: 40
   max_evaluations: 4000
+  polish_ends: true            # then a simplex on each objective alone from its end of the front (600 of the 4000)
 seed: 1
 output: results

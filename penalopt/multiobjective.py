@@ -273,6 +273,29 @@ class MultiProblem(Problem):
         return super().end_iteration()
 
 
+    def objective_view(self, j: int, x0: np.ndarray, max_evaluations: int) -> Problem:
+        """Objective j alone, as a single-objective Problem starting at x0 (a polish of one end of
+        the front): its evaluations and iterations go through this problem, so they reach the
+        journal, the front and the history, and this problem's stopping tests end it too."""
+        return _ObjectiveView(self, j, x0, max_evaluations)
+
+
+class _ObjectiveView(Problem):
+    def __init__(self, outer: MultiProblem, j: int, x0: np.ndarray, max_evaluations: int):
+        t = outer.termination
+        budget = max_evaluations if t.max_evaluations is None else min(max_evaluations, outer.remaining_evaluations())
+        super().__init__(lambda d: outer.evaluate(d)[:, j], outer.lower, outer.upper, x0,
+                         type(t)(max_evaluations=budget))
+        self.outer = outer
+
+    def end_iteration(self) -> bool:
+        done = super().end_iteration()
+        if self.outer.end_iteration():
+            self.stop_reason = self.outer.stop_reason
+            return True
+        return done
+
+
 @dataclass
 class MultiObjectiveSetup:
     """What a study with several objectives adds to a single-objective one."""

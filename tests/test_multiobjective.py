@@ -246,3 +246,69 @@ def test_a_single_objective_journal_is_byte_identical_to_the_base_commits(tmp_pa
     assert (old / "study.yaml").read_bytes() == (new / "study.yaml").read_bytes()
     assert _history(old / "history.csv") == _history(new / "history.csv")
     assert not (new / "front.csv").exists()
+
+
+# -- the shipped front against Table I's optima and an ε-constraint computation -----------------
+def _epsilon_constraint(study, levels):
+    """min max_torque s.t. final_velocity ≥ v, for each v, over designs feasible for both objectives.
+
+    Independent of the border penalty, NSGA-II and the front's code: a 40³ grid of the box evaluated
+    by the two single-objective mechanisms, then Nelder–Mead from the best grid design meeting the
+    constraint, on the torque with every infeasible or constraint-breaking design at +inf.
+    """
+    from scipy.optimize import minimize
+
+    torque, velocity = _single("max_torque"), _single("final_velocity")
+    lo, hi = study.lower, study.upper
+
+    def both(x):
+        a, b = torque.objective.assess(x), velocity.objective.assess(x)
+        return a.feasible & b.feasible, a.value, b.value
+
+    axes = [np.linspace(a, b, 40) for a, b in zip(lo, hi)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    ok, t, v = both(grid)
+    out = []
+    for level in levels:
+        meets = np.flatnonzero(ok & (v >= level))
+        x0 = grid[meets[np.argmin(t[meets])]]
+
+        def cost(x, level=level):
+            f, tt, vv = both(np.clip(x, lo, hi)[None, :])
+            return float(tt[0]) if f[0] and vv[0] >= level and np.all((lo <= x) & (x <= hi)) else np.inf
+
+        step = (hi - lo) / 39
+        res = minimize(cost, x0, method="Nelder-Mead",
+                       options={"initial_simplex": np.vstack([x0, x0 + np.diag(step)]), "xatol": 1e-7, "fatol": 1e-12})
+        res = minimize(cost, res.x, method="Nelder-Mead", options={"xatol": 1e-7, "fatol": 1e-12})  # a restart
+        out.append(res.fun)
+    return np.array(out)
+
+
+@pytest.mark.slow
+def test_the_ejector_front_spans_table_one_and_meets_the_epsilon_constraint_optima(tmp_path):
+    study = _study()
+    folder = run_study(study, tmp_path / "front").folder
+    with open(folder / "front.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    f = np.array([[float(r["max_torque"]), float(r["final_velocity"])] for r in rows])
+    # the two ends against the single-objective optima penalopt finds (README, Table I: 0.1727 N·m, 5.015 m/s)
+    assert f[:, 0].min() == pytest.approx(0.1727, rel=0.01)
+    assert f[:, 1].max() == pytest.approx(5.015, rel=0.01)
+    # the front NSGA-II finds alone (the ends' polish off: the polish's paths fill the front too)
+    folder = run_study(_study(["optimizer.polish_ends=false"]), tmp_path / "nsga2").folder
+    with open(folder / "front.csv", newline="") as fh:
+        f = np.array([[float(r["max_torque"]), float(r["final_velocity"])] for r in csv.DictReader(fh)])
+    levels = [4.8, 4.9, 4.95]  # velocities inside the front (its ends: about 4.70 and 5.015 m/s)
+    optima = _epsilon_constraint(study, levels)
+    for level, t_star in zip(levels, optima):
+        assert np.isfinite(t_star)
+        # the relative ε-indicator of the front at (t*, v): how far the nearest front design is from
+        # dominating the ε-constraint optimum. It measured 0.1–1.6 % over seeds 1–5 (a front of a few
+        # thousand evaluations is a sample, with gaps between its designs); 3 % leaves room for the
+        # trajectory of another CPU. G, the start, is 50 % off (0.343 N·m, 3.78 m/s).
+        gap = np.min(np.maximum(f[:, 0] / t_star - 1.0, (level - f[:, 1]) / level))
+        assert gap <= 0.03, (level, t_star, gap)
+        # and no front design beats the constrained optimum by more than the NM search's slack
+        better = f[(f[:, 1] >= level)][:, 0].min()
+        assert better >= t_star * (1 - 1e-3), (level, better, t_star)

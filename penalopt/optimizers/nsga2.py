@@ -30,6 +30,10 @@ class MOEAOptions(OptimizerOptions):
     crossover_prob: float = Field(0.9, ge=0, le=1, description="SBX crossover probability")
     mutation_eta: float = Field(20.0, gt=0, description="polynomial mutation distribution index")
     include_start: bool = Field(True, description="the start point is the first member of the initial population")
+    polish_ends: bool = Field(False, description="then a Nelder–Mead simplex on each objective alone, from the "
+                              "front's best design in it (its end), on the penalised objective")
+    polish_evaluations: int = Field(300, ge=1, description="budget of each end's polish, kept from max_evaluations")
+    polish_step: float = Field(0.02, gt=0, le=1, description="edge of the polish simplex, as a fraction of each range")
 
 
 class PymooMOEA:
@@ -58,6 +62,10 @@ class PymooMOEA:
         algorithm = self.algorithm(sampling)
         algorithm.setup(space, termination=NoTermination(), seed=int(rng.integers(2**32 - 1)), verbose=False)
         generations = 0
+        reserve = o.polish_evaluations * problem.n_objectives if o.polish_ends else 0
+        main = problem.termination
+        if o.polish_ends and main.max_evaluations is not None:  # the polish's budget is kept aside
+            problem.termination = main.model_copy(update={"max_evaluations": max(1, main.max_evaluations - reserve)})
         while True:
             pop = algorithm.ask()
             z = np.asarray(pop.get("X"), dtype=float)
@@ -73,7 +81,34 @@ class PymooMOEA:
                 break
             pop.set("F", costs)
             algorithm.tell(infills=pop)
+        problem.termination = main
+        if o.polish_ends and problem.stop_reason in ("max_evaluations", "max_generations", "stall"):
+            problem.stop_reason = f"{problem.stop_reason}+polish:{self._polish_ends(problem, rng)}"
         return OptimizerOutcome(stop_reason=problem.stop_reason or "max_evaluations", extra={"generations": generations})
+
+    def _polish_ends(self, problem: Problem, rng: np.random.Generator) -> str:
+        """A simplex on each objective alone from its end of the front: NSGA-II's crowding keeps the
+        ends, but leaves them short of the single-objective optima a local search then reaches."""
+        from .base import Termination
+        from .simplex import Simplex, SimplexOptions
+
+        o = self.options
+        main = problem.termination
+        # the generation-based tests of the main run do not apply to the polish (as polish_best's)
+        problem.termination = Termination(max_evaluations=main.max_evaluations, target=main.target,
+                                          max_wall_seconds=main.max_wall_seconds)
+        problem.stop_reason = None
+        try:
+            for j in range(problem.n_objectives):
+                front = problem.front
+                x0 = front.designs[int(np.argmin(front.costs[:, j]))] if len(front) else problem.x0
+                view = problem.objective_view(j, x0, o.polish_evaluations)
+                Simplex(SimplexOptions(initial_step=o.polish_step, restart_step=o.polish_step / 2, restarts=2)).run(view, rng)
+                if problem.stop_reason is not None:
+                    break
+        finally:
+            problem.termination = main
+        return problem.stop_reason or "converged"
 
     def operators(self) -> dict:
         from pymoo.operators.crossover.sbx import SBX
