@@ -41,6 +41,7 @@ class PlotKind(str, Enum):
     convergence = "convergence"
     design = "design"
     slice = "slice"
+    front = "front"
     animation = "animation"
     all = "all"
 
@@ -86,7 +87,7 @@ def register(app: typer.Typer, fail: Callable[[str], None]) -> None:
     def plot(
         result_dirs: ResultDirs,
         out: Annotated[Path, typer.Option("--out", help="folder for the PNG files (created if needed)")] = Path("."),
-        kind: Annotated[PlotKind, typer.Option("--kind", help="convergence (all runs on one figure), design, slice and animation (one per run; animation: a GIF, for mechanisms that move), or all")] = PlotKind.all,
+        kind: Annotated[PlotKind, typer.Option("--kind", help="convergence (all runs on one figure), design, slice and animation (one per run; animation: a GIF, for mechanisms that move), front (multi-objective runs), or all")] = PlotKind.all,
         x: Annotated[XAxis, typer.Option("--x", help="convergence: x-axis")] = XAxis.evaluations,
         paper: Annotated[Optional[PaperTable], typer.Option("--paper", help="convergence: draw the paper's best values as reference lines")] = None,
         parameter: Annotated[Optional[str], typer.Option("--parameter", help="slice: vary this parameter alone about the best design, instead of the line G → best")] = None,

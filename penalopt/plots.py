@@ -33,7 +33,7 @@ from .drawing import DPI, figure
 from .errors import ConfigError, OutputError
 from .results import STUDY_COPY, atomic_write, find_run_folders, load_summary, read_history
 
-KINDS = ("convergence", "design", "slice", "animation", "all")
+KINDS = ("convergence", "design", "slice", "animation", "front", "all")
 X_AXES = {"evaluations": ("evaluations", "evaluations"),
           "iterations": ("iteration", "iterations (simplex) / generations (GA, ES)"),
           "time": ("wall_s", "wall time [s]")}
@@ -394,6 +394,13 @@ def plot_runs(paths: Iterable[str | Path], out_dir: str | Path, *, kind: str = "
         written.append(plot_convergence(folders, out_dir / "convergence.png", x=x, paper=paper, labels=labels))
     for folder, label in zip(folders, labels):
         name = _safe_name(label)
+        multi = "front" in load_summary(folder)  # a multi-objective run: a front, no best design
+        if kind == "front" or (kind == "all" and multi):
+            from .front_plot import plot_front
+
+            written.append(plot_front(folder, out_dir / f"front-{name}.png", label=label))
+        if kind == "front" or (kind == "all" and multi):
+            continue
         if kind in ("design", "all"):
             try:
                 written.append(plot_design(folder, out_dir / f"design-{name}.png", label=label))

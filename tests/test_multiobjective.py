@@ -312,3 +312,47 @@ def test_the_ejector_front_spans_table_one_and_meets_the_epsilon_constraint_opti
         # and no front design beats the constrained optimum by more than the NM search's slack
         better = f[(f[:, 1] >= level)][:, 0].min()
         assert better >= t_star * (1 - 1e-3), (level, better, t_star)
+
+
+# -- looking at it: the front figure and the comparison by hypervolume ---------------------------
+def test_front_figure_data_come_from_the_journal_and_a_matrix_is_drawn_for_three_objectives(tmp_path):
+    pytest.importorskip("matplotlib")
+    from penalopt.front_plot import front_data
+    from penalopt.plots import plot_runs
+
+    two = run_study(_study(SMALL), tmp_path / "two").folder
+    data = front_data(two)
+    ev = read_evaluations(two)
+    raw = ev[["raw_value_max_torque", "raw_value_final_velocity"]].to_numpy()
+    closed = ~ev["feasible"].to_numpy() & np.isfinite(raw).all(axis=1)
+    assert len(data["feasible"]) == int(ev["feasible"].sum()) and len(data["infeasible"]) == int(closed.sum())
+    assert data["infeasible"].size  # this run has infeasible designs whose loops closed: they are drawn faded
+    g = _study().objective.reference[None, :]
+    at_g = [_single(o).objective.assess(g).value[0] for o in ("max_torque", "final_velocity")]
+    np.testing.assert_allclose(data["G"], at_g, rtol=1e-12)  # G's star sits at f(G) of each objective
+    fourbar = ROOT / "configs" / "fourbar-path.yaml"
+    three = run_study(_study(["mechanism.objective=null", "mechanism.objectives=[path_error, transmission, stride]",
+                              "optimizer={name: nsga2, pop_size: 12, max_evaluations: 48}"], config=fourbar),
+                      tmp_path / "three").folder
+    written = plot_runs([two, three], tmp_path / "fig", kind="all")
+    names = sorted(p.name for p in written)
+    assert names == ["convergence.png", "front-three.png", "front-two.png"]  # no design or slice figure
+    # the matrix of three objectives is drawn on a larger canvas than the plane of two
+    from PIL import Image
+
+    sizes = {p.name: Image.open(p).size for p in written}
+    assert sizes["front-three.png"][0] > sizes["front-two.png"][0]
+    single = run_study(_single("max_torque"), tmp_path / "single").folder
+    with pytest.raises(Exception, match="not a multi-objective run"):
+        plot_runs([single], tmp_path / "fig", kind="front")
+
+
+def test_compare_ranks_multi_objective_runs_by_hypervolume(tmp_path):
+    from penalopt.compare import compare, render
+
+    runs = [run_study(_study(SMALL + [f"seed={s}"]), tmp_path / f"s{s}") for s in (1, 2)]
+    records = json.loads(render(compare([r.folder for r in runs]), "json", "auto"))
+    text = json.dumps(records)
+    assert "hypervolume" in text
+    for r in runs:  # each run's best value is its front's hypervolume
+        assert json.dumps(r.summary["front"]["hypervolume"]) in text
