@@ -202,6 +202,11 @@ def evaluate_design(study: Study, design: dict[str, float]) -> dict[str, Any]:
     batch = study.objective(study.design_vector(design)[None, :])
     names = study.names
     border = batch.border[0]
+    multi = {} if study.multi is None else {  # several objectives: each value by its name
+        "objectives": [{"name": o.name, "sense": o.sense, "unit": o.unit} for o in study.multi.objectives],
+        "values": dict(zip(study.multi.names, batch.value[0].tolist())),
+        "raw_values": dict(zip(study.multi.names, batch.raw_value[0].tolist())),
+        "border_values": dict(zip(study.multi.names, batch.border_value[0].tolist()))}
     return jsonable({
         "design": design,
         "value": batch.value[0],
@@ -217,6 +222,7 @@ def evaluate_design(study: Study, design: dict[str, float]) -> dict[str, Any]:
         "objective": {"name": study.mechanism.objective.name, "sense": study.mechanism.objective.sense,
                       "unit": study.mechanism.objective.unit},
         "units": study.mechanism.units,
+        **multi,
     })
 
 
