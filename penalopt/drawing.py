@@ -16,6 +16,24 @@ from .formatting import fmt_number
 DPI = 120
 
 
+def save_png(fig, path) -> "Path":
+    """Write the figure as PNG through a temporary file in the same folder, then rename."""
+    from pathlib import Path
+
+    from .results import atomic_write
+
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"{path.parent}: cannot create the folder ({exc.strerror})") from None
+    try:
+        atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=DPI))
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write it ({exc.strerror})") from None
+    return path
+
+
 def figure(width: float, height: float):
     """A matplotlib Figure on an Agg canvas (no pyplot)."""
     try:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .drawing import figure
+from .drawing import figure, save_png
 from .errors import OutputError
 from .results import FRONT, load_summary, read_evaluations
 
@@ -76,8 +76,6 @@ def _panel(ax, data: dict, i: int, j: int, legend: bool, joined: bool) -> None:
 
 def plot_front(folder: str | Path, out: str | Path, *, label: str | None = None) -> Path:
     """front.png of a multi-objective run: one plane for two objectives, the pairwise matrix for more."""
-    from .plots import _save
-
     data = front_data(Path(folder))
     m = len(data["names"])
     title = f"{label or Path(folder).name}: front of {len(data['front'])} designs, hypervolume {data['hypervolume']:.6g}"
@@ -105,4 +103,4 @@ def plot_front(folder: str | Path, out: str | Path, *, label: str | None = None)
                     ax.set_ylabel(data["names"][r], fontsize="small")
     fig.suptitle(title, fontsize="medium")
     fig.tight_layout()
-    return _save(fig, Path(out))
+    return save_png(fig, Path(out))

@@ -29,9 +29,9 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from .compare import PAPER, as_number, fmt_number, parameter_names, run_labels
-from .drawing import DPI, figure
+from .drawing import figure, save_png as _save
 from .errors import ConfigError, OutputError
-from .results import STUDY_COPY, atomic_write, find_run_folders, load_summary, read_history
+from .results import STUDY_COPY, find_run_folders, load_summary, read_history
 
 KINDS = ("convergence", "design", "slice", "animation", "front", "all")
 X_AXES = {"evaluations": ("evaluations", "evaluations"),
@@ -40,20 +40,6 @@ X_AXES = {"evaluations": ("evaluations", "evaluations"),
 
 
 # -- matplotlib and files --------------------------------------------------------------
-def _save(fig, path: Path) -> Path:
-    """Write the figure as PNG through a temporary file in the same folder, then rename."""
-    path = Path(path)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise OutputError(f"{path.parent}: cannot create the folder ({exc.strerror})") from None
-    try:
-        atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=DPI))
-    except OSError as exc:
-        raise OutputError(f"{path}: cannot write it ({exc.strerror})") from None
-    return path
-
-
 def _safe_name(label: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.+-]+", "_", label).strip("_") or "run"
 
