@@ -7,6 +7,7 @@ can be run any number of times); ``run_study`` runs it, writing the run folder;
 
 from __future__ import annotations
 
+import contextlib
 import functools
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -124,14 +125,11 @@ class StudyResult:
         return self._journal.evaluations_frame()
 
 
-def build_study(spec: StudySpec, *, file: str = "") -> Study:
-    cls = resolve_mechanism(spec, file=file)
-    settings = AssemblySettings(iter_max=spec.penalty.iter_max, nr_tol=spec.penalty.nr_tol, eps=dict(spec.penalty.eps),
-                                conditioning=spec.penalty.conditioning)
-    if spec.mechanism.objectives is not None:
-        return _build_multi(spec, file, cls, settings)
+@contextlib.contextmanager
+def _mechanism_errors(file: str):
+    """A mechanism that cannot be built with the study's options: a ConfigError naming the field."""
     try:
-        mechanism = cls(spec.mechanism.objective, settings, spec.mechanism.options)
+        yield
     except MechanismOptionError as exc:
         where = f"mechanism.options.{exc.option}" if exc.option else "mechanism.options"
         raise ConfigError(str(exc), file=file, field=where) from None
@@ -139,11 +137,24 @@ def build_study(spec: StudySpec, *, file: str = "") -> Study:
         raise ConfigError(str(exc), file=file, field="mechanism.name") from None
     except (ValueError, TypeError) as exc:
         raise ConfigError(str(exc), file=file, field="mechanism.options") from None
-    names = mechanism.parameter_names
-    lower = np.array([spec.parameters[n].lower for n in names])
-    upper = np.array([spec.parameters[n].upper for n in names])
-    g = np.array([spec.penalty.G[n] for n in names])
-    x0 = np.array([(spec.start or spec.penalty.G)[n] for n in names])
+
+
+def _box(spec: StudySpec, names: list[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Lower and upper bounds, G and the start point, in the mechanism's parameter order."""
+    p = spec.penalty
+    return (np.array([spec.parameters[n].lower for n in names]), np.array([spec.parameters[n].upper for n in names]),
+            np.array([p.G[n] for n in names]), np.array([(spec.start or p.G)[n] for n in names]))
+
+
+def build_study(spec: StudySpec, *, file: str = "") -> Study:
+    cls = resolve_mechanism(spec, file=file)
+    settings = AssemblySettings(iter_max=spec.penalty.iter_max, nr_tol=spec.penalty.nr_tol, eps=dict(spec.penalty.eps),
+                                conditioning=spec.penalty.conditioning)
+    if spec.mechanism.objectives is not None:
+        return _build_multi(spec, file, cls, settings)
+    with _mechanism_errors(file):
+        mechanism = cls(spec.mechanism.objective, settings, spec.mechanism.options)
+    lower, upper, g, x0 = _box(spec, mechanism.parameter_names)
     p = spec.penalty
     slope = next(iter(p.slope.values())) if isinstance(p.slope, dict) else p.slope  # {objective: s}
     penalty = PenaltySettings(reference=g, slope=slope, extension=p.extension, bound=p.bound, distance=p.distance,
@@ -159,23 +170,14 @@ def _build_multi(spec: StudySpec, file: str, cls: type, settings: AssemblySettin
     from .multiobjective import build_multi
 
     p = spec.penalty
-    names = [q.name for q in cls.parameters_for(cls.validate_options(spec.mechanism.options))]
-    lower = np.array([spec.parameters[n].lower for n in names])
-    upper = np.array([spec.parameters[n].upper for n in names])
-    g = np.array([p.G[n] for n in names])
-    x0 = np.array([(spec.start or p.G)[n] for n in names])
+    with _mechanism_errors(file):
+        names = [q.name for q in cls.parameters_for(cls.validate_options(spec.mechanism.options))]
+    lower, upper, g, x0 = _box(spec, names)
     penalty = PenaltySettings(reference=g, slope=0.0, extension=p.extension, bound=p.bound, distance=p.distance,
                               bisection_tol=p.bisection_tol, max_bisections=p.max_bisections, strategy=p.strategy)
-    try:
+    with _mechanism_errors(file):
         multi = build_multi(cls, list(spec.mechanism.objectives), settings, spec.mechanism.options, lower, upper,
                             penalty, p.slope, spec.hypervolume_reference)
-    except MechanismOptionError as exc:
-        where = f"mechanism.options.{exc.option}" if exc.option else "mechanism.options"
-        raise ConfigError(str(exc), file=file, field=where) from None
-    except MechanismContractError as exc:
-        raise ConfigError(str(exc), file=file, field="mechanism.name") from None
-    except (ValueError, TypeError) as exc:
-        raise ConfigError(str(exc), file=file, field="mechanism.options") from None
     options, termination = split_optimizer(spec, file=file)
     return Study(spec, file, multi.objective.mechanism, multi.objective, lower, upper, x0,
                  resolve_optimizer(spec, file=file), options, termination, multi)
