@@ -17,7 +17,9 @@ from penalopt_cli.app import app
 from test_ejector import CM, EPS, independent_final_speed, independent_max_torque, pushing_branch
 
 runner = CliRunner()
-EJECTOR_CONFIGS = sorted(CONFIGS.glob("ejector-*.yaml"))
+# the single-objective ones (a multi-objective study, ejector-front, has its own tests: test_multiobjective)
+EJECTOR_CONFIGS = sorted(p for p in CONFIGS.glob("ejector-*.yaml")
+                         if "objective" in yaml.safe_load(p.read_text(encoding="utf-8"))["mechanism"])
 UNITS = {"max_torque": "N·m", "final_velocity": "m/s", "gdi": "%"}
 
 
