@@ -110,6 +110,12 @@ def _print_result(study, result) -> None:
                f"(best at {summary.get('evaluations_to_best')}), {result.wall_time_s:.1f} s, stop: {result.stop_reason}")
     for name, value in result.best_design.items():
         typer.echo(f"  {name:>8} = {value:.6g} {units[name]}")
+    front = summary.get("front")
+    if front:  # several objectives: the front's size and its ends
+        typer.echo(f"  front of {front['size']} designs; hypervolume from "
+                   + ", ".join(f"{k} = {v:.6g}" for k, v in front["reference_point"].items()))
+        for name, end in front["extremes"].items():
+            typer.echo(f"  best {name}: " + ", ".join(f"{k} = {v:.6g}" for k, v in end["values"].items()))
     typer.echo(f"results: {result.folder}")
 
 
@@ -123,8 +129,12 @@ def validate(study: StudyArg, set_: SetOpt = None) -> None:
     except PenaloptError as exc:
         fail(str(exc))
     obj = s.mechanism.objective
-    typer.echo(f"{study}: ok ({s.mechanism.name}/{obj.name}, {len(s.names)} parameters, "
-               f"optimizer {s.spec.optimizer['name']}, f(G) = {f_g:.6g} {obj.unit})")
+    what, value = f"{obj.name}", f"{f_g:.6g} {obj.unit}"
+    if s.multi is not None:  # several objectives: each with f(G)
+        what = ", ".join(o.name for o in s.multi.objectives)
+        value = ", ".join(f"{v:.6g} {o.unit}" for o, v in zip(s.multi.objectives, s.multi.objective.reference_values()))
+    typer.echo(f"{study}: ok ({s.mechanism.name}/{what}, {len(s.names)} parameters, "
+               f"optimizer {s.spec.optimizer['name']}, f(G) = {value})")
 
 
 @app.command()
