@@ -37,12 +37,14 @@ def front_data(folder: Path) -> dict:
     except FileNotFoundError:
         raise OutputError(f"{folder}: no {FRONT}") from None
     front = np.array([[float(r[n]) for n in names] for r in rows]).reshape(-1, len(names))
+    designs = [{k: float(v) for k, v in r.items() if k not in names and k != "evaluation"} for r in rows]
     ev = read_evaluations(folder)
     raw = ev[[f"raw_value_{n}" for n in names]].to_numpy(dtype=float)
     feasible = ev["feasible"].to_numpy(dtype=bool)
     closed = ~feasible & np.all(np.isfinite(raw), axis=1)
     ref = summary["front"]["reference_point"]
-    return {"objectives": objectives, "names": names, "front": front, "feasible": raw[feasible],
+    return {"objectives": objectives, "names": names, "front": front, "rows": rows, "designs": designs,
+            "feasible": raw[feasible],
             "infeasible": raw[closed], "G": np.array([summary["reference_values"][n] for n in names]),
             "reference": np.array([ref[n] for n in names]), "hypervolume": summary["front"]["hypervolume"]}
 
@@ -51,7 +53,7 @@ def _label(o: dict) -> str:
     return f"{o['name']} [{o['unit']}] ({'min' if o['sense'] == 'min' else 'max'})"
 
 
-def _panel(ax, data: dict, i: int, j: int, legend: bool, joined: bool) -> None:
+def _panel(ax, data: dict, i: int, j: int, legend: bool, joined: bool, numbered: bool = False) -> None:
     feas, front = data["feasible"], data["front"]
     ax.scatter(feas[:, i], feas[:, j], s=6, color="0.75", label="feasible designs evaluated", zorder=1)
     inf = data["infeasible"]
@@ -61,6 +63,9 @@ def _panel(ax, data: dict, i: int, j: int, legend: bool, joined: bool) -> None:
     # two objectives: the front is a curve; a pair of three or more is a projection, not a curve
     ax.plot(front[order, i], front[order, j], "-o" if joined else "o", color="tab:blue", ms=3.5, lw=1.2,
             label=f"front ({len(front)} designs)", zorder=3)
+    if numbered:  # each point named by its row of front.csv (1 = the first), as the report's table lists them
+        for k, (a, b) in enumerate(front[:, [i, j]], start=1):
+            ax.annotate(str(k), (a, b), textcoords="offset points", xytext=(3, 3), fontsize=6, color="tab:blue")
     ax.plot(data["G"][i], data["G"][j], "*", color="black", ms=12, label="G (reference design)", zorder=4)
     ax.plot(data["reference"][i], data["reference"][j], "^", color="tab:purple", ms=8,
             label="hypervolume reference point", zorder=4)
@@ -74,15 +79,17 @@ def _panel(ax, data: dict, i: int, j: int, legend: bool, joined: bool) -> None:
         ax.legend(fontsize="x-small", loc="best")
 
 
-def plot_front(folder: str | Path, out: str | Path, *, label: str | None = None) -> Path:
-    """front.png of a multi-objective run: one plane for two objectives, the pairwise matrix for more."""
+def plot_front(folder: str | Path, out: str | Path, *, label: str | None = None, numbered: bool = False) -> Path:
+    """front.png of a multi-objective run: one plane for two objectives, the pairwise matrix for more.
+
+    ``numbered``: each front design carries its row number in front.csv (two objectives)."""
     data = front_data(Path(folder))
     m = len(data["names"])
     title = f"{label or Path(folder).name}: front of {len(data['front'])} designs, hypervolume {data['hypervolume']:.6g}"
     if m == 2:
         fig = figure(8.0, 6.0)
         ax = fig.subplots()
-        _panel(ax, data, 0, 1, legend=True, joined=True)
+        _panel(ax, data, 0, 1, legend=True, joined=True, numbered=numbered)
         ax.set_xlabel(_label(data["objectives"][0]))
         ax.set_ylabel(_label(data["objectives"][1]))
     else:
@@ -96,7 +103,7 @@ def plot_front(folder: str | Path, out: str | Path, *, label: str | None = None)
                     ax.text(0.5, 0.5, _label(data["objectives"][r]), ha="center", va="center", fontsize="small",
                             transform=ax.transAxes)
                     continue
-                _panel(ax, data, c, r, legend=(r, c) == (1, 0), joined=False)
+                _panel(ax, data, c, r, legend=(r, c) == (1, 0), joined=False, numbered=numbered)
                 if r == m - 1:
                     ax.set_xlabel(data["names"][c], fontsize="small")
                 if c == 0:

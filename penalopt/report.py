@@ -168,6 +168,23 @@ def _figure_html(path: Path, alt: str, caption: str) -> str:
             f"<figcaption>{html.escape(caption)}</figcaption></figure>")
 
 
+def _front_html(run, png: Path) -> list[str]:
+    """The front figure of a multi-objective run with its points numbered, and the table the numbers name."""
+    from .front_plot import front_data, plot_front
+
+    data = front_data(run.folder)
+    plot_front(run.folder, png, label=run.label, numbered=True)
+    units = {o["name"]: o["unit"] for o in data["objectives"]}
+    params = list(data["designs"][0]) if data["designs"] else []
+    table = Table(f"the front: {len(data['rows'])} designs (the numbers of the figure)",
+                  ["#", "evaluation"] + params + [f"{n} [{units[n]}]" for n in data["names"]],
+                  [[str(i), r["evaluation"]] + [_num(float(r[c])) for c in params + data["names"]]
+                   for i, r in enumerate(data["rows"], start=1)],
+                  [True] * (2 + len(params) + len(data["names"])))
+    return [_figure_html(png, f"front of {run.label}", "the feasible non-dominated designs among every design "
+                         "evaluated; the numbers name the rows of the table below"), table_html(table)]
+
+
 def html_report(paths: Iterable[str | Path], *, title: str | None = None, notes: list[str] | None = None) -> str:
     """One self-contained HTML page for the runs: tables, convergence, design and slice figures.
 
@@ -193,6 +210,9 @@ def html_report(paths: Iterable[str | Path], *, title: str | None = None, notes:
             parts.append(f"<h2>{html.escape(r.label)}</h2><div class=\"tables\">")
             parts.extend(table_html(t) for t in r.tables)
             parts.append("</div>")
+            if "front" in r.summary:  # several objectives: the front, each point named in a table
+                parts.extend(_front_html(r, tmp_dir / f"front-{k}.png"))
+                continue
             for kind, draw, caption in (
                     ("design", plots.plot_design, "G (reference) and the best design"),
                     ("slice", plots.plot_slice, "the penalised objective along the line from G through the best design")):

@@ -149,6 +149,11 @@ def study_template(mechanism: str, objective: str | None = None, optimizer: str 
     except PluginError as exc:
         raise ConfigError(str(exc), field="--optimizer") from None
     obj = objectives[objective]
+    # a multi-objective optimiser: a study of every objective of the mechanism (docs/multiobjective.md)
+    multi = bool(getattr(opt_cls, "multi_objective", False))
+    if multi and len(objectives) < 2:
+        raise ConfigError(f"{opt_name} optimises several objectives, and {cls.name} has one ({objective}); "
+                          "choose a single-objective optimizer", field="--optimizer")
     params = list(cls.parameters)
     bounds = {p.name: (_parameter_default(cls, p, "lower"), _parameter_default(cls, p, "upper")) for p in params}
     reference = {p.name: _parameter_default(cls, p, "reference") for p in params}
@@ -158,14 +163,17 @@ def study_template(mechanism: str, objective: str | None = None, optimizer: str 
 
     plugin = f" --file {Path(file).as_posix()}" if file is not None else ""
     out = [f"# A study of the {cls.name} mechanism: {getattr(cls, 'description', '')}".rstrip(": "),
-           f"# Written by `penalopt init {mechanism}{plugin} --objective {objective} --optimizer {opt_name}`.",
+           f"# Written by `penalopt init {mechanism}{plugin}" + ("" if multi else f" --objective {objective}")
+           + f" --optimizer {opt_name}`.",
            "# Check it with `penalopt validate FILE`, run it with `penalopt run FILE`."]
     if todo:
         out.append(f"# {todo} value{'s are' if todo > 1 else ' is'} marked {FILL}: replace each with a number "
                    "(validate lists those left).")
-    out.append(_line(0, "name", study_name(cls, objective), "names the run folder OUTPUT/NAME/OPTIMIZER-seedN"))
+    out.append(_line(0, "name", study_name(cls, "front" if multi else objective),
+                     "names the run folder OUTPUT/NAME/OPTIMIZER-seedN"))
     sense = "maximised" if obj.sense == "max" else "minimised"
-    out.append(_line(0, "description", f"{cls.name}, {obj.name} ({sense})"))
+    out.append(_line(0, "description", f"{cls.name}, " + (" against ".join(objectives) if multi
+                                                          else f"{obj.name} ({sense})")))
 
     out.append(_line(0, "mechanism", _BLOCK))
     out.append(_line(2, "name", mechanism, "" if file is None else "the class defined in the file below"))
@@ -174,8 +182,12 @@ def study_template(mechanism: str, objective: str | None = None, optimizer: str 
         out.append(_line(2, "file", Path(where).as_posix(), "the plug-in, relative to this study file"))
     others = [f"{o.name} ({o.sense}, {o.unit})" for o in objectives.values() if o.name != objective]
     sense = "maximised" if obj.sense == "max" else "minimised"
-    out.append(_line(2, "objective", objective, f"{sense}, {obj.unit}: {obj.description}"))
-    if others:
+    if multi:
+        out.append(_line(2, "objectives", list(objectives), "several objectives: "
+                         + ", ".join(f"{o.name} ({o.sense}, {o.unit})" for o in objectives.values())))
+    else:
+        out.append(_line(2, "objective", objective, f"{sense}, {obj.unit}: {obj.description}"))
+    if others and not multi:
         out.append(" " * 2 + f"# other objectives: {', '.join(others)}")
     options = mechanism_options(cls)
     if options:
@@ -195,13 +207,20 @@ def study_template(mechanism: str, objective: str | None = None, optimizer: str 
     out.append(_line(2, "G", _BLOCK, pen["G"].description + "; it must assemble"))
     for p in params:
         out.append(_line(4, p.name, reference[p.name], p.unit))
-    out.append(_line(2, "slope", _field_default(pen["slope"]), _field_comment(pen["slope"], f"here {obj.unit} per unit of d")))
+    if multi:
+        out.append(_line(2, "slope", {o: _field_default(pen["slope"]) for o in objectives},
+                         "s ≥ 0 of each objective, in its unit per unit of d"))
+    else:
+        out.append(_line(2, "slope", _field_default(pen["slope"]), _field_comment(pen["slope"], f"here {obj.unit} per unit of d")))
     out.append(_line(2, "eps", _BLOCK if cls.thresholds else {}, pen["eps"].description))
     for t in cls.thresholds:
         out.append(_line(4, t.name, float(t.default), f"[{t.unit}] {t.description}"))
     for key in [k for k in pen if k not in ("G", "slope", "eps")]:
         out.append(_line(2, key, _field_default(pen[key]), _field_comment(pen[key])))
 
+    if multi:
+        out.append(_line(0, "hypervolume_reference", None, "{objective: value}: where the front's hypervolume is "
+                         "measured from; null: f(G)"))
     out.append(_line(0, "optimizer", _BLOCK))
     out.append(_line(2, "name", opt_name, "one of: " + ", ".join(sorted(OPTIMIZERS.available()))))
     for key, info in opt_cls.Options.model_fields.items():

@@ -236,6 +236,10 @@ def test_init_for_each_shipped_mechanism_validates_as_written_and_is_complete(tm
     cls = MECHANISMS[mechanism]
     path = tmp_path / "study.yaml"
     res = runner.invoke(app, ["init", mechanism, "--optimizer", optimizer, "--out", str(path)])
+    if getattr(OPTIMIZERS[optimizer], "multi_objective", False) and len(cls.objectives) < 2:
+        # a multi-objective optimiser needs two objectives: one line naming the option, nothing written
+        assert res.exit_code == 2 and "--optimizer" in res.output and not path.exists(), res.output
+        return
     assert res.exit_code == 0, res.output
     names = [p.name for p in cls.parameters]
     # the shipped mechanisms declare default bounds and G: the file validates as written

@@ -356,3 +356,22 @@ def test_compare_ranks_multi_objective_runs_by_hypervolume(tmp_path):
     assert "hypervolume" in text
     for r in runs:  # each run's best value is its front's hypervolume
         assert json.dumps(r.summary["front"]["hypervolume"]) in text
+
+
+def test_the_report_shows_the_front_and_a_table_naming_each_of_its_points(tmp_path):
+    pytest.importorskip("matplotlib")
+    import re
+
+    from penalopt.report import html_report
+
+    folder = run_study(_study(SMALL), tmp_path / "run").folder
+    page = html_report([folder])
+    with open(folder / "front.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert 'alt="front of run"' in page and "data:image/png;base64," in page
+    table = page[page.index(f"the front: {len(rows)} designs"):]
+    cells = re.findall(r"<tr>(.*?)</tr>", table[: table.index("</table>")])
+    got = [re.findall(r"<td[^>]*>(.*?)</td>", c)[:2] for c in cells if "<td" in c]  # the header row has <th>
+    # row k of the table is the design numbered k in the figure: front.csv's k-th row
+    assert got == [[str(k), r["evaluation"]] for k, r in enumerate(rows, start=1)]
+    assert "no design figure" not in page  # a front has no best design to draw: not asked for
