@@ -314,7 +314,7 @@ def _check_objectives(spec: StudySpec, mech: type, file: str) -> None:
                           f"{', '.join(slope) or 'none'})", file=file, field="penalty.slope")
     for name, s in slopes.items():
         if not s >= 0:
-            raise ConfigError(f"must be ≥ 0 (got {s})", file=file,
+            raise ConfigError(f"must be greater than or equal to 0 (got {s})", file=file,
                               field=f"penalty.slope.{name}" if isinstance(slope, dict) else "penalty.slope")
     ref = spec.hypervolume_reference
     if ref is not None and (m.objectives is None or sorted(ref) != sorted(names)):

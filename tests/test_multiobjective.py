@@ -375,3 +375,10 @@ def test_the_report_shows_the_front_and_a_table_naming_each_of_its_points(tmp_pa
     # row k of the table is the design numbered k in the figure: front.csv's k-th row
     assert got == [[str(k), r["evaluation"]] for k, r in enumerate(rows, start=1)]
     assert "no design figure" not in page  # a front has no best design to draw: not asked for
+
+
+def test_two_workers_write_the_journal_of_one(tmp_path):
+    one = run_study(_study(SMALL), tmp_path / "one").folder
+    two = run_study(_study(SMALL + ["workers=2"]), tmp_path / "two").folder
+    for name in ("evaluations.csv", "front.csv"):
+        assert (one / name).read_bytes() == (two / name).read_bytes(), name
