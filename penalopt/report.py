@@ -91,16 +91,43 @@ def run_tables(summary: dict[str, Any], label: str = "") -> list[Table]:
         design_rows.append([name, units.get(name, ""), _num((best.get("design") or {}).get(name)),
                             _num((ref.get("design") or {}).get(name)), _num(b.get("lower")), _num(b.get("upper"))])
     design_rows.append([obj.get("name", ""), unit, _num(best.get("value")), _num(ref.get("value")), "", ""])
+    design_table = Table("best design", ["parameter", "unit", "best", "G", "lower", "upper"], design_rows,
+                         [False, False, True, True, True, True])
+    if "front" in summary:  # several objectives: the front's ends beside G, f(G) per objective
+        design_table = _ends_table(summary, names, bounds)
+        values = summary.get("reference_values") or {}
+        ounits = {o["name"]: o.get("unit", "") for o in summary.get("objectives") or []}
+        run_rows[[r[0] for r in run_rows].index("f(G)")][1] = ", ".join(f"{_num(v)} {ounits.get(k, '')}"
+                                                                        for k, v in values.items())
     outcomes = summary.get("outcomes") or {}
     total = sum(int(v) for v in outcomes.values()) or 1
     outcome_rows = [[code, _int(count), f"{100 * int(count) / total:.1f} %", reason_meaning(code, str(summary.get("mechanism")))]
                     for code, count in sorted(outcomes.items(), key=lambda kv: (kv[0] != "feasible", -int(kv[1])))]
     return [
         Table("run", ["", ""], run_rows),
-        Table("best design", ["parameter", "unit", "best", "G", "lower", "upper"], design_rows,
-              [False, False, True, True, True, True]),
+        design_table,
         Table("outcomes", ["outcome", "evaluations", "share", "meaning"], outcome_rows, [False, True, True, False]),
     ]
+
+
+def _ends_table(summary: dict[str, Any], names: list[str], bounds: dict[str, Any]) -> Table:
+    """A multi-objective run's front: its best design in each objective beside G."""
+    front = summary["front"]
+    units = summary.get("units") or {}
+    objectives = summary.get("objectives") or []
+    ends = front.get("extremes") or {}
+    g = (summary.get("reference") or {}).get("design") or {}
+    g_values = summary.get("reference_values") or {}
+    rows = [[n, units.get(n, "")] + [_num((ends.get(o["name"]) or {}).get("design", {}).get(n)) for o in objectives]
+            + [_num(g.get(n)), _num((bounds.get(n) or {}).get("lower")), _num((bounds.get(n) or {}).get("upper"))]
+            for n in names]
+    rows += [[o["name"], o.get("unit", "")] + [_num((ends.get(e["name"]) or {}).get("values", {}).get(o["name"]))
+                                              for e in objectives] + [_num(g_values.get(o["name"])), "", ""]
+             for o in objectives]
+    rows.append(["front", "", f"{_int(front.get('size'))} designs, hypervolume {_num(front.get('hypervolume'))}"]
+                + [""] * (len(objectives) + 2))
+    columns = ["parameter", "unit"] + [f"best {o['name']}" for o in objectives] + ["G", "lower", "upper"]
+    return Table("ends of the front", columns, rows, [False, False] + [True] * (len(objectives) + 3))
 
 
 def runs_table(summaries: Sequence[dict[str, Any]], labels: Sequence[str]) -> Table:

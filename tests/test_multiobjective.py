@@ -382,3 +382,23 @@ def test_two_workers_write_the_journal_of_one(tmp_path):
     two = run_study(_study(SMALL + ["workers=2"]), tmp_path / "two").folder
     for name in ("evaluations.csv", "front.csv"):
         assert (one / name).read_bytes() == (two / name).read_bytes(), name
+
+
+def test_show_lists_the_fronts_ends_beside_g(tmp_path):
+    from penalopt.report import _num, run_tables
+
+    result = run_study(_study(SMALL), tmp_path / "run")
+    s = result.summary
+    tables = {t.title: t for t in run_tables(s)}
+    assert "best design" not in tables  # a front has no single best design
+    ends = tables["ends of the front"]
+    rows = {r[0]: r for r in ends.rows}
+    for j, name in enumerate(["max_torque", "final_velocity"]):  # column 2 + j: the end of objective j
+        end = s["front"]["extremes"][name]
+        assert [rows[p][2 + j] for p in "xzl"] == [_num(end["design"][p]) for p in "xzl"]
+        # row of each objective: its value at every end (the end of objective k in column 2 + k)
+        assert [rows[o][2 + j] for o in ("max_torque", "final_velocity")] == \
+            [_num(end["values"][o]) for o in ("max_torque", "final_velocity")]
+        assert rows[name][4] == _num(s["reference_values"][name])  # G's value of the objective
+    run = {r[0]: r[1] for r in tables["run"].rows}
+    assert run["f(G)"] == f"{_num(s['reference_values']['max_torque'])} N·m, {_num(s['reference_values']['final_velocity'])} m/s"
