@@ -47,6 +47,8 @@ BUILT_IN: dict[str, dict[str, str]] = {
         "de": "penalopt.optimizers.differential:DifferentialEvolution",
         "lbfgsb": "penalopt.optimizers.lbfgsb:LBFGSB",
         "bfgs": "penalopt.optimizers.bfgs:BFGS",
+        "nsga2": "penalopt.optimizers.nsga2:NSGA2",
+        "smsemoa": "penalopt.optimizers.smsemoa:SMSEMOA",
     },
 }
 

@@ -98,13 +98,21 @@ def run_tables(summary: dict[str, Any], label: str = "") -> list[Table]:
     design_rows.append([obj.get("name", ""), unit, _num(best.get("value")),
                         *([_num(feasible.get("value"))] if has_feasible else []), _num(ref.get("value")), "", ""])
     design_columns = ["parameter", "unit", "best", *(["best feasible"] if has_feasible else []), "G", "lower", "upper"]
+    design_table = Table("best design", design_columns, design_rows,
+                         [False, False] + [True] * (len(design_columns) - 2))
+    if "front" in summary:  # several objectives: the front's ends beside G, f(G) per objective
+        design_table = _ends_table(summary, names, bounds)
+        values = summary.get("reference_values") or {}
+        ounits = {o["name"]: o.get("unit", "") for o in summary.get("objectives") or []}
+        run_rows[[r[0] for r in run_rows].index("f(G)")][1] = ", ".join(f"{_num(v)} {ounits.get(k, '')}"
+                                                                        for k, v in values.items())
     outcomes = summary.get("outcomes") or {}
     total = sum(int(v) for v in outcomes.values()) or 1
     outcome_rows = [[code, _int(count), f"{100 * int(count) / total:.1f} %", reason_meaning(code, str(summary.get("mechanism")))]
                     for code, count in sorted(outcomes.items(), key=lambda kv: (kv[0] != "feasible", -int(kv[1])))]
     return [
         Table("run", ["", ""], run_rows),
-        Table("best design", design_columns, design_rows, [False, False] + [True] * (len(design_columns) - 2)),
+        design_table,
         Table("outcomes", ["outcome", "evaluations", "share", "meaning"], outcome_rows, [False, True, True, False]),
     ]
 
@@ -114,6 +122,26 @@ def _best_feasible_text(record: dict[str, Any] | None, unit: str) -> str:
     if not record:
         return "none: no feasible design was evaluated"
     return f"{_num(record.get('value'))} {unit} (evaluation {_int(record.get('evaluation'))})"
+
+
+def _ends_table(summary: dict[str, Any], names: list[str], bounds: dict[str, Any]) -> Table:
+    """A multi-objective run's front: its best design in each objective beside G."""
+    front = summary["front"]
+    units = summary.get("units") or {}
+    objectives = summary.get("objectives") or []
+    ends = front.get("extremes") or {}
+    g = (summary.get("reference") or {}).get("design") or {}
+    g_values = summary.get("reference_values") or {}
+    rows = [[n, units.get(n, "")] + [_num((ends.get(o["name"]) or {}).get("design", {}).get(n)) for o in objectives]
+            + [_num(g.get(n)), _num((bounds.get(n) or {}).get("lower")), _num((bounds.get(n) or {}).get("upper"))]
+            for n in names]
+    rows += [[o["name"], o.get("unit", "")] + [_num((ends.get(e["name"]) or {}).get("values", {}).get(o["name"]))
+                                              for e in objectives] + [_num(g_values.get(o["name"])), "", ""]
+             for o in objectives]
+    rows.append(["front", "", f"{_int(front.get('size'))} designs, hypervolume {_num(front.get('hypervolume'))}"]
+                + [""] * (len(objectives) + 2))
+    columns = ["parameter", "unit"] + [f"best {o['name']}" for o in objectives] + ["G", "lower", "upper"]
+    return Table("ends of the front", columns, rows, [False, False] + [True] * (len(objectives) + 3))
 
 
 def runs_table(summaries: Sequence[dict[str, Any]], labels: Sequence[str]) -> Table:
@@ -181,6 +209,23 @@ def _figure_html(path: Path, alt: str, caption: str) -> str:
             f"<figcaption>{html.escape(caption)}</figcaption></figure>")
 
 
+def _front_html(run, png: Path) -> list[str]:
+    """The front figure of a multi-objective run with its points numbered, and the table the numbers name."""
+    from .front_plot import front_data, plot_front
+
+    data = front_data(run.folder)
+    plot_front(run.folder, png, label=run.label, numbered=True)
+    units = {o["name"]: o["unit"] for o in data["objectives"]}
+    params = list(data["designs"][0]) if data["designs"] else []
+    table = Table(f"the front: {len(data['rows'])} designs (the numbers of the figure)",
+                  ["#", "evaluation"] + params + [f"{n} [{units[n]}]" for n in data["names"]],
+                  [[str(i), r["evaluation"]] + [_num(float(r[c])) for c in params + data["names"]]
+                   for i, r in enumerate(data["rows"], start=1)],
+                  [True] * (2 + len(params) + len(data["names"])))
+    return [_figure_html(png, f"front of {run.label}", "the feasible non-dominated designs among every design "
+                         "evaluated; the numbers name the rows of the table below"), table_html(table)]
+
+
 def html_report(paths: Iterable[str | Path], *, title: str | None = None, notes: list[str] | None = None) -> str:
     """One self-contained HTML page for the runs: tables, convergence, design and slice figures.
 
@@ -206,6 +251,9 @@ def html_report(paths: Iterable[str | Path], *, title: str | None = None, notes:
             parts.append(f"<h2>{html.escape(r.label)}</h2><div class=\"tables\">")
             parts.extend(table_html(t) for t in r.tables)
             parts.append("</div>")
+            if "front" in r.summary:  # several objectives: the front, each point named in a table
+                parts.extend(_front_html(r, tmp_dir / f"front-{k}.png"))
+                continue
             for kind, draw, caption in (
                     ("design", plots.plot_design, "G (reference) and the best design"),
                     ("slice", plots.plot_slice, "the penalised objective along the line from G through the best design")):
