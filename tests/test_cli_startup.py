@@ -92,7 +92,7 @@ def test_help_and_shell_completion_load_no_heavy_library():
     assert out["stdout"].split() == ["hunt"] and out["heavy"] == [] and not out["numpy"]
     out = _fresh(_run_main([]) + lean, _PENALOPT_COMPLETE="complete_bash",
                  COMP_WORDS="penalopt init hunt --optimizer ", COMP_CWORD="4")
-    assert set(out["stdout"].split()) == {"simplex", "ga", "es", "cma", "de", "lbfgsb", "bfgs"}
+    assert set(out["stdout"].split()) == {"simplex", "ga", "es", "cma", "de", "lbfgsb", "bfgs", "nsga2", "smsemoa"}
     assert out["heavy"] == [] and not out["numpy"]
 
 
@@ -117,7 +117,7 @@ def test_validate_still_names_an_unknown_optimizer_and_builds_a_good_study(tmp_p
     out = _fresh(_run_main(["validate", str(path)]))
     assert out["code"] == 2
     assert f"{path}: optimizer.name: unknown optimizer 'cmaa' (did you mean 'cma'?)" in out["stderr"]
-    assert "available: bfgs, cma, de, es, ga, lbfgsb, simplex" in out["stderr"]
+    assert "available: bfgs, cma, de, es, ga, lbfgsb, nsga2, simplex, smsemoa" in out["stderr"]
     # a good study: the mechanism and the optimiser named are loaded when the study is built
     out = _fresh(_run_main(["validate", str(study_with(tmp_path, {}))]))
     assert out["code"] == 0 and ": ok (ejector/max_torque" in out["stdout"], out["stderr"]

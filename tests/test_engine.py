@@ -282,14 +282,15 @@ def test_a_mechanism_without_its_required_functions_is_refused():
         MissingValues("stroke", AssemblySettings())
 
 
-def test_a_copy_of_the_plug_in_file_runs_in_a_new_process(request):
+def test_a_copy_of_the_plug_in_file_runs_in_a_new_process(request, tmp_path_factory):
     # a copy is another module; numba's cached kernel of the original imports the original's module
     # when it is loaded, so the copy must get its own kernel (a fixed folder: compiled once, then cached)
     import shutil
     import subprocess
     import sys
 
-    folder = request.config.cache.mkdir("engine-plugin-copy")
+    cache = getattr(request.config, "cache", None)  # None under -p no:cacheprovider: compile afresh then
+    folder = cache.mkdir("engine-plugin-copy") if cache is not None else tmp_path_factory.mktemp("engine-plugin-copy")
     shutil.copy(FILE, folder / FILE.name)
     here = Engine("stroke", AssemblySettings()).evaluate(np.array([[30.0, 150.0, 10.0]]))  # the original's kernel
     code = ("import sys, numpy as np; from penalopt.mechanisms import MECHANISMS, AssemblySettings; "
