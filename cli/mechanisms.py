@@ -50,5 +50,6 @@ def _text(e: dict) -> str:
         for o in e["options"]:
             desc = f"  {o['description']}" if o["description"] else ""
             lines.append(f"    {o['name']}: {o['type']} = {o['default']!r}{desc}")
+    lines.append(f"  runs: {e['runs']}")
     lines.append(f"  design drawing: {'yes' if e['draws'] else 'no'}")
     return "\n".join(lines) + "\n"

@@ -318,3 +318,15 @@ def test_a_spawned_worker_loads_the_kernel_from_the_cache_and_agrees():
     assert (hits, misses) == (1, 0)
     assert np.array_equal(reason, here.reason)
     assert np.array_equal(raw, here.raw_value, equal_nan=True)  # same machine, same code: bit for bit
+
+
+def test_penalopt_mechanisms_says_how_each_mechanism_runs():
+    # declared on each class (Mechanism.runs, Mechanism.protocol), read by `penalopt mechanisms`
+    from penalopt.mechanisms import describe
+
+    seen = {name: (describe(MECHANISMS.resolve(name))["runs"], describe(MECHANISMS.resolve(name))["protocol"])
+            for name in ("ejector", "hunt", "planar")}
+    # the three shipped mechanisms run their numba kernels by default (kernel: compiled)
+    assert seen == {"ejector": ("compiled", "loop"), "hunt": ("compiled", "custom"), "planar": ("compiled", "loop")}
+    assert (describe(Engine)["runs"], describe(Engine)["protocol"]) == ("compiled", "engine")
+    assert (describe(Numpy)["runs"], describe(Numpy)["protocol"]) == ("numpy", "loop")

@@ -49,6 +49,8 @@ class EngineMechanism(Mechanism):
     input_unit: ClassVar[str] = ""
     det_threshold: ClassVar[Threshold] = Threshold("det", "-", 1e-9, "conditioning: partitioned: |det J_v| at every configuration")
     conditionings = ("partitioned", "scaled", "global")
+    runs = "compiled"
+    protocol = "engine"
     check_codes: ClassVar[tuple[str, ...]] = ()  # the reason code of each check, in the order of checks' out
     constraint_names: ClassVar[tuple[str, ...]] = ()
     constraint_code: ClassVar[str] = "design_constraint"

@@ -64,7 +64,8 @@ def describe(cls: type[Mechanism]) -> dict:
     return {
         "name": cls.name,
         "description": cls.description,
-        "protocol": "loop" if issubclass(cls, LoopMechanism) else "custom",
+        "protocol": cls.protocol,
+        "runs": cls.runs,
         "parameters": [{"name": p.name, "unit": p.unit, "description": p.description} for p in cls.parameters],
         "parameters_from_options": cls.parameters_for.__func__ is not Mechanism.parameters_for.__func__,
         "objectives": [{"name": o.name, "sense": o.sense, "unit": o.unit, "description": o.description}

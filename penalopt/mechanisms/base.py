@@ -184,6 +184,10 @@ class Mechanism:
     default_options: ClassVar[dict[str, Any]] = {}  # derived from Options (kept for plain-dict plug-ins)
     reasons: ClassVar[dict[str, str]] = {}  # this mechanism's own reason codes → text
     conditionings: ClassVar[tuple[str, ...]] = ("partitioned",)  # which penalty.conditioning it supports
+    # how its loops are closed, as `penalopt mechanisms` lists it: "python" (its own evaluate),
+    # "numpy" (the loop-closure protocol), "compiled" (a numba kernel or the engine)
+    runs: ClassVar[str] = "python"
+    protocol: ClassVar[str] = "custom"  # "loop" (LoopMechanism), "engine" (EngineMechanism) or its own evaluate
     # True: evaluate() takes ``probe`` (one configuration index per design, −1 for none) and,
     # when only feasibility is asked, tests that configuration first
     accepts_probe: ClassVar[bool] = False

@@ -49,6 +49,7 @@ class EjectorOptions(MechanismOptions):
 
 class PlanarEjector(LoopMechanism):
     name = "ejector"
+    runs = "compiled"  # its numba kernel; mechanism.options.kernel: numpy is the reference path
     description = "planar ball ejector (slider-crank), section 4 of the method"
     parameters = (
         Parameter("x", "cm", "horizontal coordinate of the arm pivot P (eq. 15 sign convention)"),

@@ -146,6 +146,7 @@ class HuntOptions(MechanismOptions):
 
 class HuntPlatform(Mechanism):
     name = "hunt"
+    runs = "compiled"  # hunt_kernel.py; mechanism.options.kernel: numpy is the reference path
     description = "6-DoF Hunt platform (6-RSS): dexterity (GDI) over a workspace cube"
     parameters = (
         Parameter("zc", "mm", "height of the workspace centre above the base"),

@@ -94,6 +94,8 @@ class LoopMechanism(Mechanism):
     constraint_names: ClassVar[tuple[str, ...]] = ()
     constraint_code: ClassVar[str] = "design_constraint"  # the reason code of a violated g(p) ≤ 0
     conditionings = ("partitioned", "scaled", "global")
+    runs = "numpy"
+    protocol = "loop"
     jacobian_v: ClassVar[Callable | None] = None
     jacobian_u: ClassVar[Callable | None] = None
     constraints: ClassVar[Callable | None] = None

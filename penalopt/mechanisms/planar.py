@@ -458,6 +458,7 @@ def _perp(v):
 # -- the mechanism ----------------------------------------------------------------------------
 class PlanarLinkage(LoopMechanism):
     name = "planar"
+    runs = "compiled"  # planar_kernel.py; mechanism.options.kernel: numpy is the reference path
     description = "a planar linkage built from its description (ground, cranks, revolute joints, sliders, links)"
     parameters = ()  # named by the description: see parameters_for
     objectives = {
