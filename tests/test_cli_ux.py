@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import base64
 import json
 import os
 import re
 import shutil
-import struct
 import subprocess
 import sys
 from pathlib import Path
@@ -17,6 +15,7 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
+from browser import HEADLESS, SKIP_REASON, chromium, data_uri_widths, rendered
 from conftest import CONFIGS, REPO
 from penalopt.config import FILL
 from penalopt.mechanisms import MECHANISMS
@@ -390,28 +389,6 @@ def test_show_prints_what_the_summary_holds(two_runs):
     assert bad.exit_code == 2 and "no such folder" in bad.stderr
 
 
-def _png_width(data: bytes) -> int:
-    assert data[:8] == b"\x89PNG\r\n\x1a\n"
-    return struct.unpack(">I", data[16:20])[0]
-
-
-def _chromium() -> str | None:
-    for name in ("chromium", "chromium-browser", "google-chrome", "chrome"):
-        path = shutil.which(name)
-        if path:
-            return path
-    return None
-
-
-HEADLESS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-            "--disable-component-update", "--disable-sync", "--no-first-run"]
-IMAGE_PROBE = """<script>window.addEventListener("load", () => {
-  const imgs = [...document.images].map(i => ({complete: i.complete, width: i.naturalWidth, height: i.naturalHeight}));
-  const pre = document.createElement("pre"); pre.id = "image-probe"; pre.textContent = JSON.stringify(imgs);
-  document.body.appendChild(pre);
-});</script>"""
-
-
 @pytest.mark.slow
 def test_report_is_one_page_whose_figures_load_in_a_headless_browser(two_runs, tmp_path):
     """About 10 s: the report's figures (a slice evaluates 121 designs per run) and two Chromium starts."""
@@ -424,13 +401,13 @@ def test_report_is_one_page_whose_figures_load_in_a_headless_browser(two_runs, t
     assert len(srcs) == 1 + 2 * len(two_runs)  # convergence, then design and slice per run
     assert all(s.startswith("data:image/png;base64,") for s in srcs)
     assert not re.search(r'(src|href)="(?!data:)', text)
-    widths = [_png_width(base64.b64decode(s.split(",", 1)[1])) for s in srcs]
+    widths = data_uri_widths(text)
     for folder in two_runs:  # the same tables as `show`
         s = read_summary(folder)
         assert f"{s['best']['value']:.6g} {s['objective']['unit']} (feasible)" in text
-    browser = _chromium()
+    browser = chromium()
     if browser is None:
-        pytest.skip("Chromium not found: install Debian's chromium package (apt-get install chromium) to render the report")
+        pytest.skip(SKIP_REASON)
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     shot = ARTIFACTS / "report.png"
     shot.unlink(missing_ok=True)
@@ -440,13 +417,7 @@ def test_report_is_one_page_whose_figures_load_in_a_headless_browser(two_runs, t
     assert done.returncode == 0 and shot.is_file(), done.stderr[-2000:]
     shutil.copy(page, ARTIFACTS / "report.html")
     # the page again, with a probe that lists each image's decoded size once the page has loaded
-    probed = tmp_path / "probed.html"
-    probed.write_text(text.replace("</body>", IMAGE_PROBE + "</body>"), encoding="utf-8")
-    dom = subprocess.run(base + ["--virtual-time-budget=10000", "--dump-dom", probed.as_uri()],
-                         capture_output=True, text=True, timeout=120)
-    m = re.search(r'<pre id="image-probe">(.*?)</pre>', dom.stdout, re.S)
-    assert m, dom.stderr[-2000:]
-    images = json.loads(m.group(1).replace("&quot;", '"'))
+    images, _ = rendered(browser, text, tmp_path)
     assert [i["width"] for i in images] == widths  # each image decoded, at the size its PNG header states
     assert all(i["complete"] and i["height"] > 100 for i in images)
 

@@ -402,3 +402,25 @@ def test_show_lists_the_fronts_ends_beside_g(tmp_path):
         assert rows[name][4] == _num(s["reference_values"][name])  # G's value of the objective
     run = {r[0]: r[1] for r in tables["run"].rows}
     assert run["f(G)"] == f"{_num(s['reference_values']['max_torque'])} N·m, {_num(s['reference_values']['final_velocity'])} m/s"
+
+
+@pytest.mark.slow
+def test_the_front_figure_and_its_table_render_in_a_headless_browser(tmp_path):
+    """The report of a front, loaded in Chromium: the front figure decodes at the size its PNG states, and
+    the page shows the table that numbers the figure's points. About 10 s."""
+    pytest.importorskip("matplotlib")
+    from browser import SKIP_REASON, chromium, data_uri_widths, rendered
+    from penalopt.report import html_report
+
+    folder = run_study(_study(SMALL), tmp_path / "run").folder
+    page = html_report([folder])
+    browser = chromium()
+    if browser is None:
+        pytest.skip(SKIP_REASON)
+    images, dom = rendered(browser, page, tmp_path)
+    assert [i["width"] for i in images] == data_uri_widths(page)
+    assert images and all(i["complete"] and i["height"] > 100 for i in images)
+    assert 'alt="front of run"' in dom
+    with open(folder / "front.csv", newline="") as fh:
+        n = sum(1 for _ in csv.DictReader(fh))
+    assert f"the front: {n} designs" in dom  # the table naming each numbered point, as rendered
