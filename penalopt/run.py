@@ -140,7 +140,7 @@ class RunOutcome:
 def execute(study, journal: Journal, *, progress: ProgressFn | None = None) -> RunOutcome:
     """Run the study's optimiser on its penalised objective, recording into ``journal``."""
     sense = 1.0 if study.mechanism.objective.sense == "min" else -1.0
-    multi = getattr(study, "multi", None)  # several objectives: costs (n, m), the front's hypervolume as best
+    multi = study.multi  # several objectives: costs (n, m), the front's hypervolume as best
     evaluate = study.objective
     pool = None
     if study.spec.workers > 1:
