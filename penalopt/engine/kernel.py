@@ -19,12 +19,21 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from penalopt.engine.linalg import JIT, conditioning, sign, solve
+from penalopt.engine.linalg import JIT, conditioning, inverse_condition, sign, solve
 
 # the engine's option slots in the settings array S (float64, built by EngineMechanism)
 S_ITER_MAX, S_TOL, S_MODE, S_EPS, S_NEED_VALUE = 0, 1, 2, 3, 4
+# the dexterity indices (engine/workspace.py): on or off, the region (0 required: every
+# configuration must close; 1 candidate: a failing configuration and its subtree are only outside
+# the region), the 1/κ threshold of workspace_fraction, the objective slots that receive the GDI,
+# the worst 1/κ and the fraction (−1: none), the design parameter holding the characteristic
+# length (−1: none) and its power, the least 1/κ a configuration needs (the dexterity test, a
+# part of conditioning: 1/κ ≥ ε), then one column weight per input coordinate and, per input
+# coordinate, whether the parameter's power multiplies its weight (the angular columns)
+S_INDEX, S_REGION, S_THRESHOLD, S_SLOT_GDI, S_SLOT_WORST, S_SLOT_FRACTION = 5, 6, 7, 8, 9, 10
+S_L_PARAM, S_L_POWER, S_IK_EPS, S_WEIGHTS = 11, 12, 13, 14
 # failure codes per design; a check j fails with CHECK + j
-OK, NON_FINITE, CONSTRAINT, NR, CONDITIONING, CHECK = 0, 1, 2, 3, 4, 5
+OK, NON_FINITE, CONSTRAINT, NR, CONDITIONING, DEXTERITY, CHECK = 0, 1, 2, 3, 4, 5, 6
 # reducers of the per-configuration quantities
 SUM, MEAN, MIN, MAX = 0, 1, 2, 3
 
@@ -79,6 +88,11 @@ def _no_checks(p, u, v, jv, ju, c, out):  # pragma: no cover - compiled
     pass
 
 
+@njit(**JIT)
+def _no_kinematic_jacobian(p, u, v, jv, ju, c, out):  # pragma: no cover - compiled
+    pass  # never called: without the mechanism's own, the kernel uses −J_v⁻¹ J_u (eq. 8's B_vu)
+
+
 initial_guess = user_initial_guess  # noqa: F821
 residual = user_residual  # noqa: F821
 quantities = user_quantities  # noqa: F821
@@ -88,6 +102,8 @@ jac_u = user_jac_u if user_jac_u is not None else _fd_jac_u  # noqa: F821
 residual_scale = user_residual_scale if user_residual_scale is not None else _unit_scale  # noqa: F821
 checks = user_checks if user_checks is not None else _no_checks  # noqa: F821
 constraints = user_constraints if user_constraints is not None else _nothing  # noqa: F821
+OWN_KINEMATIC_JACOBIAN = user_kinematic_jacobian is not None  # noqa: F821
+kinematic_jacobian = user_kinematic_jacobian if OWN_KINEMATIC_JACOBIAN else _no_kinematic_jacobian  # noqa: F821
 
 
 @njit(**JIT)
@@ -151,6 +167,19 @@ def design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constrain
     iter_max = int(S[S_ITER_MAX])
     tol, mode, eps = S[S_TOL], int(S[S_MODE]), S[S_EPS]
     need_value = S[S_NEED_VALUE] != 0.0
+    index = S[S_INDEX] != 0.0
+    ik_eps = S[S_IK_EPS]
+    candidate = S[S_REGION] != 0.0
+    weights = S[S_WEIGHTS:S_WEIGHTS + k].copy()
+    if S[S_L_PARAM] >= 0:
+        factor = p[int(S[S_L_PARAM])] ** S[S_L_POWER]
+        for t in range(k):
+            if S[S_WEIGHTS + k + t] != 0.0:
+                weights[t] *= factor
+    kin = np.zeros((m, k))
+    ik_sum, ik_min, good = 0.0, np.inf, 0
+    reached = 0
+    dead = np.zeros(kk, dtype=np.bool_)  # candidate region: outside it (failed, or below one that failed)
     scale = np.empty(m)
     residual_scale(p, C, scale)
     v_all = np.empty((kk, m))
@@ -182,6 +211,9 @@ def design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constrain
     for pos in range(kk):
         i = order[pos]
         u = U[i]
+        if pos > 0 and dead[parent[i]]:
+            dead[i] = True
+            continue
         if pos > 0:  # predictor, eq. (8), from the parent's solution
             a = parent[i]
             for s in range(m):
@@ -196,6 +228,9 @@ def design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constrain
         IT[d, i] = it
         total += it
         if not ok:
+            if candidate and pos > 0:
+                dead[i] = True
+                continue
             if first == kk:
                 first, fcode = pos, NR
             closed = False
@@ -208,20 +243,51 @@ def design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constrain
         if measure < cmin:
             cmin = measure
         cm = (measure - eps) / eps if eps > 0 else measure  # ≥ 0 exactly where measure ≥ eps
-        if math.isnan(cm):
-            unknown = True
-        least = min(least, cm)
-        if not measure >= eps and first == kk:
+        counts = not candidate or pos == 0  # a candidate region's design stands or falls at its root
+        if counts:
+            if math.isnan(cm):
+                unknown = True
+            least = min(least, cm)
+        out_here = not measure >= eps
+        if out_here and first == kk and counts:
             first, fcode = pos, CONDITIONING
+        # B_vu = −J_v⁻¹ J_u for the children (0 where J_v is singular)
+        for t in range(k):
+            for s in range(m):
+                col[s] = -ju[s, t]
+            if solve(jv, col, step, w, r):
+                for s in range(m):
+                    b_all[i, s, t] = step[s]
+        ik = 0.0
+        if index:  # the dexterity of the kinematic Jacobian J (m, k): joint rates from input rates
+            if OWN_KINEMATIC_JACOBIAN:
+                kinematic_jacobian(p, u, v, jv, ju, C, kin)
+            else:
+                kin[:, :] = b_all[i]
+            ik = inverse_condition(kin, weights)
+            im = (ik - ik_eps) / ik_eps if ik_eps > 0 else ik
+            if counts:
+                least = min(least, im)
+            if not ik >= ik_eps:
+                out_here = True
+                if first == kk and counts:
+                    first, fcode = pos, DEXTERITY
         if n_checks > 0:
             checks(p, u, v, jv, ju, C, chk)
             for j in range(n_checks):
-                if math.isnan(chk[j]):
-                    unknown = True
-                else:
-                    least = min(least, chk[j])
-                if not chk[j] >= 0.0 and first == kk:
-                    first, fcode = pos, CHECK + j
+                if counts:
+                    if math.isnan(chk[j]):
+                        unknown = True
+                    else:
+                        least = min(least, chk[j])
+                if not chk[j] >= 0.0:
+                    out_here = True
+                    if first == kk and counts:
+                        first, fcode = pos, CHECK + j
+        if candidate and pos > 0 and out_here:
+            dead[i] = True
+            continue
+        reached += 1
         if need_value and n_q > 0:
             quantities(p, u, v, jv, ju, C, q)
             for j in range(n_q):
@@ -232,13 +298,11 @@ def design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constrain
                     acc[j] = max(acc[j], q[j])
                 else:
                     acc[j] += q[j]
-        # B_vu = −J_v⁻¹ J_u for the children (0 where J_v is singular)
-        for t in range(k):
-            for s in range(m):
-                col[s] = -ju[s, t]
-            if solve(jv, col, step, w, r):
-                for s in range(m):
-                    b_all[i, s, t] = step[s]
+        if index:
+            ik_sum += ik
+            ik_min = min(ik_min, ik)
+            if ik >= S[S_THRESHOLD]:
+                good += 1
     iters[d] = total
     code[d] = fcode
     feasible[d] = first == kk
@@ -250,9 +314,16 @@ def design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constrain
         if need_value:
             for j in range(n_q):
                 if reducers[j] == MEAN:
-                    acc[j] /= kk
+                    acc[j] /= reached
             out = raw[d]
             values(p, acc[:n_q], C, out)
+            if index:
+                if S[S_SLOT_GDI] >= 0:
+                    out[int(S[S_SLOT_GDI])] = 100.0 * ik_sum / reached
+                if S[S_SLOT_WORST] >= 0:
+                    out[int(S[S_SLOT_WORST])] = ik_min
+                if S[S_SLOT_FRACTION] >= 0:
+                    out[int(S[S_SLOT_FRACTION])] = good / kk
     else:  # a loop that did not close gives no margin, unless a test had failed before it
         margin[d] = least if least < 0 else np.nan
 

@@ -128,3 +128,20 @@ def conditioning(mode, jv, ju, dscale, root_sign, scaled, w):  # pragma: no cove
     if mode == SCALED:
         measure /= prod
     return measure, det
+
+
+@njit(**JIT)
+def inverse_condition(j, weights):  # pragma: no cover - compiled
+    """1/κ₂ of j·diag(weights) (σ_min/σ_max over min(m, k) singular values, in [0, 1]); 0 where
+    it is not finite (a singular or non-finite j): the dexterity of a kinematic Jacobian."""
+    m, k = j.shape
+    a = np.empty((m, k))
+    for r in range(m):
+        for t in range(k):
+            x = j[r, t] * weights[t]
+            if not math.isfinite(x):
+                return 0.0
+            a[r, t] = x
+    sv = np.linalg.svd(a)[1]
+    ratio = sv[min(m, k) - 1] / sv[0]
+    return ratio if math.isfinite(ratio) else 0.0

@@ -61,7 +61,7 @@ class EngineMechanism(Mechanism):
     parallel_from: ClassVar[int] = 32
 
     initial_guess = residual = quantities = values = None
-    jac_v = jac_u = residual_scale = checks = constraints = None
+    jac_v = jac_u = residual_scale = checks = constraints = kinematic_jacobian = None
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -101,6 +101,7 @@ class EngineMechanism(Mechanism):
         mode = self.settings.conditioning
         self.fail_codes = np.array(["", "non_finite_design", self.constraint_code, "nr_not_converged",
                                     "conditioning_below_eps" if mode == "global" else "det_jv_below_eps",
+                                    "inverse_condition_below_eps",
                                     *self.check_codes], dtype=object)
 
     # -- what a subclass may override (numpy level, called once) -----------------------------
@@ -121,6 +122,12 @@ class EngineMechanism(Mechanism):
 
     def input_labels(self) -> list[str]:
         return [f"{self.input_name}=" + ",".join(f"{x:.4g}" for x in row) + self.input_unit for row in self.u]
+
+    def index_settings(self) -> np.ndarray:
+        """The kernel's dexterity slots (kernel.py, S_INDEX …): off here; engine/workspace.py sets
+        them for the GDI, the worst 1/κ and the workspace fraction."""
+        k = self.u.shape[1]
+        return np.concatenate([[0.0, 0.0, 0.0, -1.0, -1.0, -1.0, -1.0, 0.0, 0.0], np.ones(k), np.zeros(k)])
 
     # -- the engine ---------------------------------------------------------------------------
     @classmethod
@@ -144,7 +151,8 @@ class EngineMechanism(Mechanism):
         n = p.shape[0]
         kk, m = self.u.shape[0], int(self.n_dependent)
         s = self.settings
-        settings = np.array([s.iter_max, s.nr_tol, MODES[s.conditioning], self.eps_in_force(), float(need_value)])
+        settings = np.concatenate([[s.iter_max, s.nr_tol, MODES[s.conditioning], self.eps_in_force(), float(need_value)],
+                                   self.index_settings()])
         out = {"feasible": np.zeros(n, dtype=np.bool_), "code": np.zeros(n, dtype=np.int64),
                "where": np.full(n, -1, dtype=np.int64), "iterations": np.zeros(n, dtype=np.int64),
                "conditioning": np.full(n, np.nan), "margin": np.full(n, np.nan),
