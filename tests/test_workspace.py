@@ -1,0 +1,159 @@
+"""The workspace protocol (penalopt.engine.workspace) on the planar 3-RPR robot, against closed forms.
+
+Independent checks: the 3-RPR's Jacobian written from its textbook rows [e_kᵀ, (R(φ) p_k × e_k)_z]
+in numpy, its leg lengths from the geometry, the isotropic design of the literature (legs
+tangent to the platform circle, cos β = rp/Rb: κ₂ = 1 at the centre with L = √2·rp) and the
+radial design (β = 0: a parallel singularity at the centre).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from penalopt.engine.tree import grid_points, grid_tree, tree_order
+from penalopt.engine.workspace import nearest_earlier_tree
+from penalopt.mechanisms import MECHANISMS, AssemblySettings
+from penalopt.mechanisms.base import MechanismOptionError
+
+REPO = Path(__file__).resolve().parent.parent
+RPR3 = MECHANISMS.resolve("rpr3")
+SETTINGS = AssemblySettings()
+
+
+def robot(objective="gdi", **options):
+    return RPR3(objective, SETTINGS, options)
+
+
+def textbook(design, poses, L):
+    """(ρ (P, 3), J (P, 3, 3)) of a 3-RPR from its geometry, the angular column per radian / L."""
+    rb, rp, beta = design
+    a = np.radians(90.0 + 120.0 * np.arange(3))
+    base = rb * np.stack([np.cos(a), np.sin(a)], -1)
+    plat = rp * np.stack([np.cos(a + np.radians(beta)), np.sin(a + np.radians(beta))], -1)
+    rho, jac = [], []
+    for x, y, phi in poses:
+        c, s = math.cos(math.radians(phi)), math.sin(math.radians(phi))
+        q = plat @ np.array([[c, s], [-s, c]])  # rows R(φ) p_k
+        d = np.array([x, y]) + q - base
+        n = np.linalg.norm(d, axis=1)
+        e = d / n[:, None]
+        rho.append(n)
+        jac.append(np.column_stack([e, (q[:, 0] * e[:, 1] - q[:, 1] * e[:, 0]) / L]))
+    return np.array(rho), np.array(jac)
+
+
+def inverse_condition(j):
+    sv = np.linalg.svd(j, compute_uv=False)
+    return sv[..., -1] / sv[..., 0]
+
+
+def test_the_isotropic_3rpr_has_unit_condition_number_and_the_radial_one_is_singular():
+    rb, rp = 200.0, 80.0
+    beta = math.degrees(math.acos(rp / rb))  # legs tangent to the platform circle
+    mech = robot("worst_inverse_condition", workspace=[0.0, 0.0, 0.0], characteristic_length=math.sqrt(2) * rp)
+    r = mech.evaluate(np.array([[rb, rp, beta], [rb, rp, -beta], [rb, rp, 0.0]]))
+    # κ₂ = 1 exactly in exact arithmetic; the SVD of a 3×3 matrix of O(1) entries is good to a
+    # few ulps, 1e-12 leaves room for any LAPACK
+    assert r.feasible[:2].all()
+    assert np.allclose(r.value[:2], 1.0, atol=1e-12)
+    assert not r.feasible[2]
+    assert r.reason[2] == "inverse_condition_below_eps@x=0mm,y=0mm,phi=0deg"
+    assert r.margin[2] < 0  # a graded margin, for the border search's interpolation
+
+
+def test_gdi_and_worst_index_equal_the_textbook_jacobian_over_the_grid():
+    grid = {"x": [-40.0, 40.0, 20.0], "y": [-30.0, 30.0, 30.0], "phi": [-20.0, 20.0, 10.0]}
+    designs = np.array([[200.0, 60.0, 30.0], [180.0, 90.0, 55.0], [250.0, 40.0, -40.0]])
+    gdi = robot("gdi", workspace={"grid": grid}, characteristic_length=120.0)
+    worst = robot("worst_inverse_condition", workspace={"grid": grid}, characteristic_length=120.0)
+    poses = grid_points([np.arange(-40, 41, 20.0), [-30.0, 0.0, 30.0], np.arange(-20, 21, 10.0)])
+    assert np.array_equal(gdi.u, poses)
+    rg, rw = gdi.evaluate(designs), worst.evaluate(designs)
+    assert rg.feasible.all() and rw.feasible.all()
+    for i, design in enumerate(designs):
+        rho, jac = textbook(design, poses, 120.0)
+        ik = inverse_condition(jac)
+        # both sides are SVDs of the same matrices, built by different formulae: 1e-9 relative
+        # covers the rounding of the legs' unit vectors
+        assert rg.value[i] == pytest.approx(100.0 * ik.mean(), rel=1e-9)
+        assert rw.value[i] == pytest.approx(ik.min(), rel=1e-9)
+        v = gdi.run(design[None])["v"][0]  # the engine's inverse kinematics: the leg lengths
+        assert np.allclose(v, rho, rtol=1e-12, atol=1e-9)
+
+
+def test_a_parameter_as_characteristic_length_is_the_same_as_that_length_fixed():
+    # L a design parameter (as the Hunt platform's LC): here rp, so that the isotropic design
+    # stays isotropic whatever its size
+    designs = np.array([[200.0, 60.0, 30.0], [150.0, 90.0, 50.0]])
+    by_name = robot("gdi", characteristic_length="rp").evaluate(designs).value
+    for i, d in enumerate(designs):
+        fixed = robot("gdi", characteristic_length=float(d[1])).evaluate(d[None]).value[0]
+        assert by_name[i] == pytest.approx(fixed, rel=1e-12)  # the same arithmetic but one power
+
+
+def test_candidate_region_counts_the_poses_reached_from_home_that_are_dexterous():
+    grid = {"x": [-120.0, 120.0, 20.0], "y": [-120.0, 120.0, 20.0], "phi": 0.0}
+    opts = dict(workspace={"grid": grid}, region="candidate", threshold=0.3, rho_min=60.0, rho_max=230.0,
+                characteristic_length=100.0)
+    mech = robot("workspace_fraction", **opts)
+    design = np.array([200.0, 120.0, 20.0])
+    got = mech.evaluate(design[None]).value[0]
+    # independently: a pose is inside when its legs are within the stroke and 1/κ ≥ ε, and it is
+    # reached when its whole path from home (the grid tree) is inside
+    poses = mech.u
+    rho, jac = textbook(design, poses, 100.0)
+    ik = inverse_condition(jac)
+    inside = (rho.min(axis=1) >= 60.0) & (rho.max(axis=1) <= 230.0) & (ik >= mech.eps["inverse_condition"])
+    parent = grid_tree((13, 13, 1), (6, 6, 0))
+    reached = inside.copy()
+    for i in tree_order(parent)[1:]:
+        reached[i] &= reached[parent[i]]
+    expected = np.mean(reached & (ik >= 0.3))
+    assert 0.05 < expected < 0.95  # the stroke and the threshold both bite on this grid
+    assert np.mean(inside & (ik >= 0.3)) > expected  # and a dexterous pose lies behind one outside
+    assert got == pytest.approx(expected, abs=1e-12)  # a count over 169 poses: exact
+    assert mech.evaluate(np.array([[200.0, 60.0, 0.0]])).feasible[0] == np.False_  # home singular: infeasible
+
+
+def test_workspace_options_are_refused_with_the_field_named():
+    with pytest.raises(MechanismOptionError, match=r"workspace.home.x.*not on the grid"):
+        robot(workspace={"grid": {"x": [-10, 10, 10]}, "home": {"x": 5.0}})
+    with pytest.raises(MechanismOptionError, match=r"\['z'\] are not pose coordinates"):
+        robot(workspace={"grid": {"z": [0, 1, 1]}})
+    with pytest.raises(MechanismOptionError, match=r"workspace.grid.x.*min ≤ max"):
+        robot(workspace={"grid": {"x": [10, -10, 5]}})
+    with pytest.raises(MechanismOptionError, match=r"a pose has 3 coordinates"):
+        robot(workspace=[0.0, 0.0])
+    with pytest.raises(MechanismOptionError, match=r"region.*candidate"):
+        robot("workspace_fraction")
+    with pytest.raises(MechanismOptionError, match=r"region.*required"):
+        robot("gdi", region="candidate")
+    with pytest.raises(MechanismOptionError, match=r"characteristic_length.*'Lx'"):
+        robot(characteristic_length="Lx")
+
+
+def test_a_pose_list_is_followed_from_its_first_pose_by_nearest_predecessor():
+    poses = np.array([[0.0, 0, 0], [30, 0, 0], [5, 0, 0], [28, 2, 0]])
+    assert nearest_earlier_tree(poses, np.ones(3)).tolist() == [-1, 0, 0, 1]
+    mech = robot(workspace=poses.tolist())
+    assert np.array_equal(mech.u, poses) and mech.tree().tolist() == [-1, 0, 0, 1]
+
+
+def test_evaluate_with_one_pose_from_the_command_line_gives_that_poses_index(tmp_path):
+    design = [200.0, 60.0, 30.0]
+    pose = [15.0, -10.0, 5.0]
+    cmd = [str(Path(sys.executable).parent / "penalopt"), "evaluate", str(REPO / "configs" / "rpr3.yaml"),
+           *[f"--design={n}={x}" for n, x in zip(("Rb", "rp", "beta"), design)],
+           "--set", "mechanism.objective=worst_inverse_condition",
+           "--set", f"mechanism.options.workspace=[{','.join(map(str, pose))}]"]
+    out = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, check=True).stdout
+    got = json.loads(out)
+    _, jac = textbook(design, [pose], 100.0)  # configs/rpr3.yaml's L
+    assert got["feasible"] and got["value"] == pytest.approx(inverse_condition(jac)[0], rel=1e-9)
