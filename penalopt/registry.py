@@ -38,6 +38,7 @@ BUILT_IN: dict[str, dict[str, str]] = {
         "ejector": "penalopt.mechanisms.ejector:PlanarEjector",
         "hunt": "penalopt.mechanisms.hunt:HuntPlatform",
         "planar": "penalopt.mechanisms.planar:PlanarLinkage",
+        "hunt-workspace": "penalopt.mechanisms.hunt_workspace:HuntWorkspace",
         "rpr3": "penalopt.mechanisms.rpr3:RPR3",
     },
     "penalopt.optimizers": {

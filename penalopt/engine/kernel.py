@@ -167,8 +167,8 @@ def design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constrain
     iter_max = int(S[S_ITER_MAX])
     tol, mode, eps = S[S_TOL], int(S[S_MODE]), S[S_EPS]
     need_value = S[S_NEED_VALUE] != 0.0
-    index = S[S_INDEX] != 0.0
     ik_eps = S[S_IK_EPS]
+    index = S[S_INDEX] != 0.0 and (need_value or ik_eps > 0)  # nothing asks for 1/κ otherwise
     candidate = S[S_REGION] != 0.0
     weights = S[S_WEIGHTS:S_WEIGHTS + k].copy()
     if S[S_L_PARAM] >= 0:
@@ -244,7 +244,7 @@ def design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constrain
             cmin = measure
         cm = (measure - eps) / eps if eps > 0 else measure  # ≥ 0 exactly where measure ≥ eps
         counts = not candidate or pos == 0  # a candidate region's design stands or falls at its root
-        if counts:
+        if counts and eps > 0:  # ε = 0 turns the test off, and its margin with it
             if math.isnan(cm):
                 unknown = True
             least = min(least, cm)
@@ -265,9 +265,8 @@ def design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constrain
             else:
                 kin[:, :] = b_all[i]
             ik = inverse_condition(kin, weights)
-            im = (ik - ik_eps) / ik_eps if ik_eps > 0 else ik
-            if counts:
-                least = min(least, im)
+            if counts and ik_eps > 0:
+                least = min(least, (ik - ik_eps) / ik_eps)
             if not ik >= ik_eps:
                 out_here = True
                 if first == kk and counts:

@@ -1,0 +1,194 @@
+"""The Hunt platform (6-RSS) on the workspace protocol: the same model as hunt.py, as scalar functions.
+
+The physics of penalopt/mechanisms/hunt.py (docs/hunt.md) written for the engine: pose
+u = (x, y, z, roll, pitch, yaw) relative to the workspace centre (0, 0, zc), mm and degrees,
+R = Rz(yaw) Ry(pitch) Rx(roll); v = the six crank angles φ_i (rad); leg i closes when
+h_i = (|P_i − C_i(φ_i)|² − LS²)/LS² = 0, with P_i the platform joint and C_i the crank tip.
+Its GDI comes from the protocol's dexterity machinery: J = A_inv (rows
+[s_iᵀ, (r_i × s_i)ᵀ] / (s_i·(e_i×c_i)), per radian) with the angular columns multiplied by LC
+(the design's inverse characteristic length), the same κ as hunt.py's A_inv·diag(1/LC, 1).
+
+Differences from hunt.py, all of them deliberate so that the verdicts and the GDI are the same:
+the continuation starts each pose from its parent's crank angles without a tangent predictor
+(``jac_u`` is zero; hunt.py has none), the conditioning test is hunt.py's normalised
+∏|cos γ_i| ≥ ε given as a check (engine's own det test and dexterity test off), whose margin
+∏cos²γ/ε² − 1 is hunt.py's. What it lacks: hunt.py's closed-form margin without Newton–Raphson,
+the probe of a named pose, the sharing of one design's poses among threads and its fused
+eigenvalue lanes. tests/test_hunt_workspace.py holds the two equal.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydantic import Field
+
+from ..engine.build import jit
+from ..engine.workspace import Grid, WorkspaceMechanism, WorkspaceOptions
+from .base import Threshold
+from .hunt import HuntPlatform
+
+DEG = math.pi / 180.0
+
+
+def _default_workspace() -> Grid:  # the paper's: a 60 mm cube, 5³ positions × roll, pitch ∈ {−15, 0, 15}°
+    cube, ang = [-30.0, 30.0, 15.0], [-15.0, 15.0, 15.0]
+    return Grid(grid={"x": cube, "y": cube, "z": cube, "roll": ang, "pitch": ang, "yaw": 0.0})
+
+
+class HuntWorkspaceOptions(WorkspaceOptions):
+    workspace: Grid | list[list[float]] | list[float] = Field(
+        default_factory=_default_workspace, description="poses (x, y, z mm; roll, pitch, yaw deg) about (0, 0, zc)")
+    characteristic_length: float | str | None = Field("LC", description="L: the design's LC (1/mm), as Table II")
+
+
+class HuntWorkspace(WorkspaceMechanism):
+    name = "hunt-workspace"
+    description = "6-DoF Hunt platform (6-RSS) on the workspace protocol: GDI over a required workspace"
+    parameters = HuntPlatform.parameters
+    objectives = {"gdi": HuntPlatform.objectives["gdi"]}
+    pose = (("x", "mm"), ("y", "mm"), ("z", "mm"), ("roll", "deg"), ("pitch", "deg"), ("yaw", "deg"))
+    n_dependent = 6
+    # the engine's det J_v test and the dexterity test are off (ε = 0): hunt.py's normalised
+    # determinant is the check below, under hunt.py's threshold name
+    det_threshold = Threshold("det_jv", "-", 0.0, "|det J_v| (off: the check det is hunt.py's test)")
+    dexterity = Threshold("inverse_condition", "-", 0.0, "1/κ₂(J) at every pose (off, as in hunt.py)")
+    thresholds = (HuntPlatform.thresholds[0],)
+    check_codes = ("det_jv_below_eps",)
+    Options = HuntWorkspaceOptions
+    default_bounds = HuntPlatform.default_bounds
+    default_reference = HuntPlatform.default_reference
+
+    def constants(self):
+        return np.array([self.eps["det"]])
+
+    def pose_scales(self):
+        return np.ones(6)
+
+    @staticmethod
+    def initial_guess(p, u, c, out):  # the knee-out closed form (hunt.py's closed_form)
+        for i in range(6):
+            g = np.empty(15)
+            _leg(p, i, g)
+            pt = np.empty(3)
+            _platform_point(p, u, g, pt)
+            d0, d1, d2 = pt[0] - g[0], pt[1] - g[1], pt[2] - g[2]
+            du = d0 * g[6] + d1 * g[7] + d2 * g[8]
+            dw = d0 * g[9] + d1 * g[10] + d2 * g[11]
+            k = (d0 * d0 + d1 * d1 + d2 * d2 + p[1] * p[1] - p[2] * p[2]) / (2.0 * p[1])
+            ratio = k / math.hypot(du, dw)
+            out[i] = math.atan2(dw, du) + math.acos(min(1.0, max(-1.0, ratio)))
+
+    @staticmethod
+    def residual(p, u, v, c, out):
+        t = np.empty((6, 12))
+        _terms(p, u, v, t)
+        for i in range(6):
+            out[i] = t[i, 9]
+
+    @staticmethod
+    def jac_v(p, u, v, c, out):
+        t = np.empty((6, 12))
+        _terms(p, u, v, t)
+        out[:, :] = 0.0
+        for i in range(6):
+            out[i, i] = t[i, 10]
+
+    @staticmethod
+    def jac_u(p, u, v, c, out):  # no predictor: each pose starts from its parent's angles, as hunt.py
+        out[:, :] = 0.0
+
+    @staticmethod
+    def checks(p, u, v, jv, ju, c, out):  # ∏cos²γ_i/ε² − 1 ≥ 0 ⟺ ∏|cos γ_i| ≥ ε (hunt.py's margin)
+        t = np.empty((6, 12))
+        _terms(p, u, v, t)
+        prod = 1.0
+        for i in range(6):
+            s2 = t[i, 0] * t[i, 0] + t[i, 1] * t[i, 1] + t[i, 2] * t[i, 2]
+            e2 = t[i, 3] * t[i, 3] + t[i, 4] * t[i, 4] + t[i, 5] * t[i, 5]
+            cos = abs(t[i, 11]) / (math.sqrt(s2) * math.sqrt(e2))
+            prod *= cos if math.isfinite(cos) else 0.0
+        out[0] = (prod * prod) / (c[0] * c[0]) - 1.0
+
+    @staticmethod
+    def kinematic_jacobian(p, u, v, jv, ju, c, out):  # A_inv per unit of u (the angular columns per degree)
+        t = np.empty((6, 12))
+        _terms(p, u, v, t)
+        for i in range(6):
+            s0, s1, s2 = t[i, 0], t[i, 1], t[i, 2]
+            r0, r1, r2 = t[i, 6], t[i, 7], t[i, 8]
+            tr = t[i, 11]
+            out[i, 0] = s0 / tr
+            out[i, 1] = s1 / tr
+            out[i, 2] = s2 / tr
+            out[i, 3] = (r1 * s2 - r2 * s1) / tr * DEG
+            out[i, 4] = (r2 * s0 - r0 * s2) / tr * DEG
+            out[i, 5] = (r0 * s1 - r1 * s0) / tr * DEG
+
+    def draw(self, fig, designs, titles, **_):
+        from .hunt import _draw
+
+        _draw(self, fig, designs, titles)
+
+
+@jit
+def _leg(p, i, g):  # pragma: no cover - compiled
+    """Leg i's fixed geometry (hunt.py's leg_geometry) into g (15,): pivot A_i, axis e_i, û, ŵ,
+    platform joint p_i in the platform frame."""
+    theta = (120.0 * (i // 2)) * DEG
+    j = 1.0 if i % 2 == 0 else -1.0
+    rb, rp, hh = p[3], p[4], p[5]
+    a, b = p[6] * DEG * j, p[7] * DEG * j
+    ct, st = math.cos(theta), math.sin(theta)
+    g[0], g[1], g[2] = rb * ct - j * hh / 2 * st, rb * st + j * hh / 2 * ct, 0.0
+    n0, n1 = math.cos(a) * -st - math.sin(a) * ct, math.cos(a) * ct - math.sin(a) * st
+    e0, e1, e2 = math.cos(b) * n0, math.cos(b) * n1, -math.sin(b)
+    ne = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+    e0, e1, e2 = e0 / ne, e1 / ne, e2 / ne
+    g[3], g[4], g[5] = e0, e1, e2
+    u0, u1 = e1, -e0  # e × z
+    nu = math.sqrt(u0 * u0 + u1 * u1)
+    u0, u1 = u0 / nu, u1 / nu
+    g[6], g[7], g[8] = u0, u1, 0.0
+    g[9], g[10], g[11] = -e2 * u1, e2 * u0, e0 * u1 - e1 * u0  # e × û
+    gg = theta + j * (60.0 - p[8]) * DEG
+    g[12], g[13], g[14] = rp * math.cos(gg), rp * math.sin(gg), 0.0
+
+
+@jit
+def _platform_point(p, u, g, out):  # pragma: no cover - compiled
+    """World position of the platform joint of g at pose u: (x, y, zc + z) + R p_i."""
+    cr, sr = math.cos(u[3] * DEG), math.sin(u[3] * DEG)
+    cp, sp = math.cos(u[4] * DEG), math.sin(u[4] * DEG)
+    cy, sy = math.cos(u[5] * DEG), math.sin(u[5] * DEG)
+    x, y, z = g[12], g[13], g[14]
+    out[0] = u[0] + cy * cp * x + (cy * sp * sr - sy * cr) * y + (cy * sp * cr + sy * sr) * z
+    out[1] = u[1] + sy * cp * x + (sy * sp * sr + cy * cr) * y + (sy * sp * cr - cy * sr) * z
+    out[2] = p[0] + u[2] - sp * x + cp * sr * y + cp * cr * z
+
+
+@jit
+def _terms(p, u, v, t):  # pragma: no cover - compiled
+    """Per leg (6, 12): s = P − C (0–2), e×c (3–5), r = R p_i (6–8), h (9), ∂h/∂φ (10), s·(e×c) (11)."""
+    g = np.empty(15)
+    pt = np.empty(3)
+    li, ls2 = p[1], p[2] * p[2]
+    for i in range(6):
+        _leg(p, i, g)
+        _platform_point(p, u, g, pt)
+        cph, sph = math.cos(v[i]), math.sin(v[i])
+        c0 = li * (cph * g[6] + sph * g[9])
+        c1 = li * (cph * g[7] + sph * g[10])
+        c2 = li * (cph * g[8] + sph * g[11])
+        s0, s1, s2 = pt[0] - g[0] - c0, pt[1] - g[1] - c1, pt[2] - g[2] - c2
+        ec0 = g[4] * c2 - g[5] * c1
+        ec1 = g[5] * c0 - g[3] * c2
+        ec2 = g[3] * c1 - g[4] * c0
+        t[i, 0], t[i, 1], t[i, 2] = s0, s1, s2
+        t[i, 3], t[i, 4], t[i, 5] = ec0, ec1, ec2
+        t[i, 6], t[i, 7], t[i, 8] = pt[0] - u[0], pt[1] - u[1], pt[2] - p[0] - u[2]
+        t[i, 9] = (s0 * s0 + s1 * s1 + s2 * s2 - ls2) / ls2
+        tr = s0 * ec0 + s1 * ec1 + s2 * ec2
+        t[i, 10] = -2.0 * tr / ls2
+        t[i, 11] = tr
