@@ -157,3 +157,24 @@ def test_evaluate_with_one_pose_from_the_command_line_gives_that_poses_index(tmp
     got = json.loads(out)
     _, jac = textbook(design, [pose], 100.0)  # configs/rpr3.yaml's L
     assert got["feasible"] and got["value"] == pytest.approx(inverse_condition(jac)[0], rel=1e-9)
+
+
+@pytest.mark.parametrize("shape", [(3, 3), (6, 6), (6, 4), (3, 5)])
+def test_the_compiled_inverse_condition_equals_lapacks_svd(shape):
+    from penalopt.engine.linalg import inverse_condition as compiled
+
+    rng = np.random.default_rng(sum(shape))
+    for decades in (0, 3, 8):  # well conditioned, κ ~ 1e3, κ ~ 1e8
+        u, _ = np.linalg.qr(rng.normal(size=(shape[0], shape[0])))
+        v, _ = np.linalg.qr(rng.normal(size=(shape[1], shape[1])))
+        s = np.logspace(0, -decades, min(shape))
+        j = u[:, :len(s)] @ np.diag(s) @ v[:len(s)]
+        w = rng.uniform(0.5, 2.0, shape[1])
+        expected = inverse_condition(j * w)
+        # one-sided Jacobi keeps σ_min to high relative accuracy: 1e-7 relative at κ = 1e8 leaves
+        # room for LAPACK's own error, which grows with κ
+        assert compiled(np.ascontiguousarray(j), w) == pytest.approx(expected, rel=1e-7 if decades == 8 else 1e-12)
+    assert compiled(np.zeros(shape), np.ones(shape[1])) == 0.0  # singular: 0, not NaN
+    bad = np.ones(shape)
+    bad[0, 0] = np.nan
+    assert compiled(bad, np.ones(shape[1])) == 0.0

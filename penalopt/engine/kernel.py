@@ -23,6 +23,7 @@ from penalopt.engine.linalg import JIT, conditioning, inverse_condition, sign, s
 
 # the engine's option slots in the settings array S (float64, built by EngineMechanism)
 S_ITER_MAX, S_TOL, S_MODE, S_EPS, S_NEED_VALUE = 0, 1, 2, 3, 4
+S_N_DESIGN = 5  # how many numbers design_constants(p, c, out) appends to c for one design
 # the dexterity indices (engine/workspace.py): on or off, the region (0 required: every
 # configuration must close; 1 candidate: a failing configuration and its subtree are only outside
 # the region), the 1/κ threshold of workspace_fraction, the objective slots that receive the GDI,
@@ -30,8 +31,8 @@ S_ITER_MAX, S_TOL, S_MODE, S_EPS, S_NEED_VALUE = 0, 1, 2, 3, 4
 # length (−1: none) and its power, the least 1/κ a configuration needs (the dexterity test, a
 # part of conditioning: 1/κ ≥ ε), then one column weight per input coordinate and, per input
 # coordinate, whether the parameter's power multiplies its weight (the angular columns)
-S_INDEX, S_REGION, S_THRESHOLD, S_SLOT_GDI, S_SLOT_WORST, S_SLOT_FRACTION = 5, 6, 7, 8, 9, 10
-S_L_PARAM, S_L_POWER, S_IK_EPS, S_WEIGHTS = 11, 12, 13, 14
+S_INDEX, S_REGION, S_THRESHOLD, S_SLOT_GDI, S_SLOT_WORST, S_SLOT_FRACTION = 6, 7, 8, 9, 10, 11
+S_L_PARAM, S_L_POWER, S_IK_EPS, S_WEIGHTS = 12, 13, 14, 15
 # failure codes per design; a check j fails with CHECK + j
 OK, NON_FINITE, CONSTRAINT, NR, CONDITIONING, DEXTERITY, CHECK = 0, 1, 2, 3, 4, 5, 6
 # reducers of the per-configuration quantities
@@ -102,6 +103,7 @@ jac_u = user_jac_u if user_jac_u is not None else _fd_jac_u  # noqa: F821
 residual_scale = user_residual_scale if user_residual_scale is not None else _unit_scale  # noqa: F821
 checks = user_checks if user_checks is not None else _no_checks  # noqa: F821
 constraints = user_constraints if user_constraints is not None else _nothing  # noqa: F821
+design_constants = user_design_constants if user_design_constants is not None else _nothing  # noqa: F821
 OWN_KINEMATIC_JACOBIAN = user_kinematic_jacobian is not None  # noqa: F821
 kinematic_jacobian = user_kinematic_jacobian if OWN_KINEMATIC_JACOBIAN else _no_kinematic_jacobian  # noqa: F821
 
@@ -140,7 +142,7 @@ def newton(p, u, v, c, scale, iter_max, tol, h, jv, step, w, r):  # pragma: no c
 
 
 @njit(**JIT)
-def design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints,
+def design(d, P, C0, U, parent, order, dscale, S, reducers, n_checks, n_constraints,
            feasible, code, where, iters, cond_min, margin, raw, V, IT):  # pragma: no cover - compiled
     """Everything of design d (one row of each output)."""
     p = P[d]
@@ -151,6 +153,12 @@ def design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constrain
         if not math.isfinite(p[j]):
             code[d] = NON_FINITE
             return
+    # the constants the functions read: the mechanism's, then what it derives from this design
+    # once (design_constants), instead of at every call
+    C = np.empty(C0.size + int(S[S_N_DESIGN]))
+    C[:C0.size] = C0
+    if S[S_N_DESIGN] > 0:
+        design_constants(p, C0, C[C0.size:])
     if n_constraints > 0:
         g = np.empty(n_constraints)
         constraints(p, C, g)
@@ -251,8 +259,13 @@ def design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constrain
         out_here = not measure >= eps
         if out_here and first == kk and counts:
             first, fcode = pos, CONDITIONING
-        # B_vu = −J_v⁻¹ J_u for the children (0 where J_v is singular)
-        for t in range(k):
+        # B_vu = −J_v⁻¹ J_u for the children (0 where J_v is singular, or J_u is 0: no predictor)
+        moves = False
+        for s in range(m):
+            for t in range(k):
+                if ju[s, t] != 0.0:
+                    moves = True
+        for t in range(k if moves else 0):
             for s in range(m):
                 col[s] = -ju[s, t]
             if solve(jv, col, step, w, r):

@@ -133,15 +133,52 @@ def conditioning(mode, jv, ju, dscale, root_sign, scaled, w):  # pragma: no cove
 @njit(**JIT)
 def inverse_condition(j, weights):  # pragma: no cover - compiled
     """1/κ₂ of j·diag(weights) (σ_min/σ_max over min(m, k) singular values, in [0, 1]); 0 where
-    it is not finite (a singular or non-finite j): the dexterity of a kinematic Jacobian."""
+    it is not finite (a singular or non-finite j): the dexterity of a kinematic Jacobian.
+
+    One-sided Jacobi (Hestenes): plane rotations make the columns (or, for a wide matrix, the
+    rows) mutually orthogonal, and the singular values are then their norms. It keeps high
+    relative accuracy in σ_min and needs no workspace from LAPACK, whose call dominated the
+    index's cost on 6 × 6 matrices."""
     m, k = j.shape
-    a = np.empty((m, k))
+    wide = m < k
+    nc, nr = (m, k) if wide else (k, m)
+    a = np.empty((nc, nr))  # the vectors to orthogonalise, one per row
     for r in range(m):
         for t in range(k):
             x = j[r, t] * weights[t]
             if not math.isfinite(x):
                 return 0.0
-            a[r, t] = x
-    sv = np.linalg.svd(a)[1]
-    ratio = sv[min(m, k) - 1] / sv[0]
+            if wide:
+                a[r, t] = x
+            else:
+                a[t, r] = x
+    for _ in range(60):
+        rotated = False
+        for p in range(nc - 1):
+            for q in range(p + 1, nc):
+                alpha = beta = gamma = 0.0
+                for r in range(nr):
+                    alpha += a[p, r] * a[p, r]
+                    beta += a[q, r] * a[q, r]
+                    gamma += a[p, r] * a[q, r]
+                if gamma == 0.0 or abs(gamma) <= 1e-15 * math.sqrt(alpha * beta):
+                    continue
+                rotated = True
+                zeta = (beta - alpha) / (2.0 * gamma)
+                t = (1.0 if zeta >= 0 else -1.0) / (abs(zeta) + math.sqrt(1.0 + zeta * zeta))
+                c = 1.0 / math.sqrt(1.0 + t * t)
+                s = c * t
+                for r in range(nr):
+                    x, y = a[p, r], a[q, r]
+                    a[p, r] = c * x - s * y
+                    a[q, r] = s * x + c * y
+        if not rotated:
+            break
+    lo, hi = np.inf, 0.0
+    for p in range(nc):
+        norm = 0.0
+        for r in range(nr):
+            norm += a[p, r] * a[p, r]
+        lo, hi = min(lo, norm), max(hi, norm)
+    ratio = math.sqrt(lo / hi) if hi > 0 else 0.0
     return ratio if math.isfinite(ratio) else 0.0

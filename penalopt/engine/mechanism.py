@@ -61,7 +61,8 @@ class EngineMechanism(Mechanism):
     parallel_from: ClassVar[int] = 32
 
     initial_guess = residual = quantities = values = None
-    jac_v = jac_u = residual_scale = checks = constraints = kinematic_jacobian = None
+    jac_v = jac_u = residual_scale = checks = constraints = kinematic_jacobian = design_constants = None
+    n_design_constants: ClassVar[int] = 0  # the size of design_constants' out
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -78,6 +79,9 @@ class EngineMechanism(Mechanism):
         missing = [f for f in build.REQUIRED if getattr(type(self), f) is None]
         if missing:
             raise MechanismContractError(f"{type(self).__name__} does not define {', '.join(missing)}()")
+        if (type(self).design_constants is None) != (self.n_design_constants == 0):
+            raise MechanismContractError(f"{type(self).__name__}: design_constants() and n_design_constants > 0 "
+                                         "go together (the size of what it fills)")
         u = np.asarray(self.inputs(), dtype=float)
         u = u[:, None] if u.ndim == 1 else u
         if u.ndim != 2 or u.shape[0] < 1:
@@ -151,8 +155,8 @@ class EngineMechanism(Mechanism):
         n = p.shape[0]
         kk, m = self.u.shape[0], int(self.n_dependent)
         s = self.settings
-        settings = np.concatenate([[s.iter_max, s.nr_tol, MODES[s.conditioning], self.eps_in_force(), float(need_value)],
-                                   self.index_settings()])
+        settings = np.concatenate([[s.iter_max, s.nr_tol, MODES[s.conditioning], self.eps_in_force(), float(need_value),
+                                    float(self.n_design_constants)], self.index_settings()])
         out = {"feasible": np.zeros(n, dtype=np.bool_), "code": np.zeros(n, dtype=np.int64),
                "where": np.full(n, -1, dtype=np.int64), "iterations": np.zeros(n, dtype=np.int64),
                "conditioning": np.full(n, np.nan), "margin": np.full(n, np.nan),

@@ -30,6 +30,7 @@ from .base import Threshold
 from .hunt import HuntPlatform
 
 DEG = math.pi / 180.0
+LEG = 15  # numbers per leg in the design constants: pivot, axis e, û, ŵ, platform joint
 
 
 def _default_workspace() -> Grid:  # the paper's: a 60 mm cube, 5³ positions × roll, pitch ∈ {−15, 0, 15}°
@@ -66,13 +67,21 @@ class HuntWorkspace(WorkspaceMechanism):
     def pose_scales(self):
         return np.ones(6)
 
+    n_design_constants = 6 * LEG  # each leg's fixed geometry, derived once per design
+
+    @staticmethod
+    def design_constants(p, c, out):
+        for i in range(6):
+            _leg(p, i, out[i * LEG:(i + 1) * LEG])
+
     @staticmethod
     def initial_guess(p, u, c, out):  # the knee-out closed form (hunt.py's closed_form)
+        rot = np.empty(9)
+        _rotation(u, rot)
+        pt = np.empty(3)
         for i in range(6):
-            g = np.empty(15)
-            _leg(p, i, g)
-            pt = np.empty(3)
-            _platform_point(p, u, g, pt)
+            g = c[1 + i * LEG:1 + (i + 1) * LEG]
+            _platform_point(p, u, rot, g, pt)
             d0, d1, d2 = pt[0] - g[0], pt[1] - g[1], pt[2] - g[2]
             du = d0 * g[6] + d1 * g[7] + d2 * g[8]
             dw = d0 * g[9] + d1 * g[10] + d2 * g[11]
@@ -83,14 +92,14 @@ class HuntWorkspace(WorkspaceMechanism):
     @staticmethod
     def residual(p, u, v, c, out):
         t = np.empty((6, 12))
-        _terms(p, u, v, t)
+        _terms(p, u, v, c, t)
         for i in range(6):
             out[i] = t[i, 9]
 
     @staticmethod
     def jac_v(p, u, v, c, out):
         t = np.empty((6, 12))
-        _terms(p, u, v, t)
+        _terms(p, u, v, c, t)
         out[:, :] = 0.0
         for i in range(6):
             out[i, i] = t[i, 10]
@@ -102,7 +111,7 @@ class HuntWorkspace(WorkspaceMechanism):
     @staticmethod
     def checks(p, u, v, jv, ju, c, out):  # ∏cos²γ_i/ε² − 1 ≥ 0 ⟺ ∏|cos γ_i| ≥ ε (hunt.py's margin)
         t = np.empty((6, 12))
-        _terms(p, u, v, t)
+        _terms(p, u, v, c, t)
         prod = 1.0
         for i in range(6):
             s2 = t[i, 0] * t[i, 0] + t[i, 1] * t[i, 1] + t[i, 2] * t[i, 2]
@@ -114,7 +123,7 @@ class HuntWorkspace(WorkspaceMechanism):
     @staticmethod
     def kinematic_jacobian(p, u, v, jv, ju, c, out):  # A_inv per unit of u (the angular columns per degree)
         t = np.empty((6, 12))
-        _terms(p, u, v, t)
+        _terms(p, u, v, c, t)
         for i in range(6):
             s0, s1, s2 = t[i, 0], t[i, 1], t[i, 2]
             r0, r1, r2 = t[i, 6], t[i, 7], t[i, 8]
@@ -157,26 +166,35 @@ def _leg(p, i, g):  # pragma: no cover - compiled
 
 
 @jit
-def _platform_point(p, u, g, out):  # pragma: no cover - compiled
-    """World position of the platform joint of g at pose u: (x, y, zc + z) + R p_i."""
+def _rotation(u, rot):  # pragma: no cover - compiled
+    """R = Rz(yaw) Ry(pitch) Rx(roll), row-major into rot (9,)."""
     cr, sr = math.cos(u[3] * DEG), math.sin(u[3] * DEG)
     cp, sp = math.cos(u[4] * DEG), math.sin(u[4] * DEG)
     cy, sy = math.cos(u[5] * DEG), math.sin(u[5] * DEG)
-    x, y, z = g[12], g[13], g[14]
-    out[0] = u[0] + cy * cp * x + (cy * sp * sr - sy * cr) * y + (cy * sp * cr + sy * sr) * z
-    out[1] = u[1] + sy * cp * x + (sy * sp * sr + cy * cr) * y + (sy * sp * cr - cy * sr) * z
-    out[2] = p[0] + u[2] - sp * x + cp * sr * y + cp * cr * z
+    rot[0], rot[1], rot[2] = cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr
+    rot[3], rot[4], rot[5] = sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr
+    rot[6], rot[7], rot[8] = -sp, cp * sr, cp * cr
 
 
 @jit
-def _terms(p, u, v, t):  # pragma: no cover - compiled
+def _platform_point(p, u, rot, g, out):  # pragma: no cover - compiled
+    """World position of the platform joint of g at pose u: (x, y, zc + z) + R p_i."""
+    x, y, z = g[12], g[13], g[14]
+    out[0] = u[0] + rot[0] * x + rot[1] * y + rot[2] * z
+    out[1] = u[1] + rot[3] * x + rot[4] * y + rot[5] * z
+    out[2] = p[0] + u[2] + rot[6] * x + rot[7] * y + rot[8] * z
+
+
+@jit
+def _terms(p, u, v, c, t):  # pragma: no cover - compiled
     """Per leg (6, 12): s = P − C (0–2), e×c (3–5), r = R p_i (6–8), h (9), ∂h/∂φ (10), s·(e×c) (11)."""
-    g = np.empty(15)
+    rot = np.empty(9)
+    _rotation(u, rot)
     pt = np.empty(3)
     li, ls2 = p[1], p[2] * p[2]
     for i in range(6):
-        _leg(p, i, g)
-        _platform_point(p, u, g, pt)
+        g = c[1 + i * LEG:1 + (i + 1) * LEG]
+        _platform_point(p, u, rot, g, pt)
         cph, sph = math.cos(v[i]), math.sin(v[i])
         c0 = li * (cph * g[6] + sph * g[9])
         c1 = li * (cph * g[7] + sph * g[10])
