@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from pydantic import BaseModel
 
 from .config import FILL, PenaltySpec, StudySpec
 from .errors import ConfigError
@@ -73,9 +74,10 @@ def _constraints(info) -> str:
 
 
 def _field_default(info) -> Any:
-    if info.default_factory is not None:
-        return info.default_factory()
-    return info.default
+    value = info.default_factory() if info.default_factory is not None else info.default
+    if isinstance(value, BaseModel):  # a structured default (a robot's workspace grid): as the study writes it
+        return value.model_dump()
+    return value
 
 
 def _field_comment(info, extra: str = "") -> str:
@@ -151,6 +153,8 @@ def study_template(mechanism: str, objective: str | None = None, optimizer: str 
     obj = objectives[objective]
     # a multi-objective optimiser: a study of every objective of the mechanism (docs/multiobjective.md)
     multi = bool(getattr(opt_cls, "multi_objective", False))
+    if multi and cls.front_objectives:
+        objectives = {name: objectives[name] for name in cls.front_objectives}
     if multi and len(objectives) < 2:
         raise ConfigError(f"{opt_name} optimises several objectives, and {cls.name} has one ({objective}); "
                           "choose a single-objective optimizer", field="--optimizer")

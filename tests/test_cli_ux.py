@@ -226,7 +226,7 @@ def test_sweep_prints_a_line_per_running_point_and_the_count_done(tmp_path):
 
 
 # -- init ----------------------------------------------------------------------------------------
-SHIPPED_FILLED = {"ejector": CONFIGS / "ejector-torque.yaml", "hunt": CONFIGS / "hunt.yaml"}
+SHIPPED_FILLED = {"ejector": CONFIGS / "ejector-torque.yaml", "hunt": CONFIGS / "hunt.yaml", "rpr3": CONFIGS / "rpr3.yaml"}
 
 
 @pytest.mark.parametrize("optimizer", sorted(OPTIMIZERS))

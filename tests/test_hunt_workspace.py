@@ -57,7 +57,9 @@ def test_verdicts_failing_poses_margins_and_gdi_equal_the_shipped_kernel(pair):
     # against hunt.py's eigenvalue iteration): 1e-9 relative on a GDI of O(10 %) is far above the
     # rounding (observed 5e-11 absolute) and far below any change of the model
     assert np.allclose(b.raw_value[closed], a.raw_value[closed], rtol=1e-9, atol=0)
-    assert np.allclose(b.margin[closed], a.margin[closed], rtol=1e-9)
+    # the margins: hunt.py's ∏cos²γ/ε² − 1 and the engine's (∏|cos γ| − ε)/ε, least over the poses
+    assert np.allclose((1 + b.margin[closed]) ** 2, 1 + a.margin[closed], rtol=1e-9)
+    assert np.allclose(b.conditioning[closed], a.conditioning[closed], rtol=1e-9)  # the least ∏|cos γ|
     # the reasons name the same pose, by its coordinates here and by its index in hunt.py
     for i in np.flatnonzero(~a.feasible):
         code = a.reason[i].split("@")[0]

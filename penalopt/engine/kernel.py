@@ -19,7 +19,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from penalopt.engine.linalg import JIT, conditioning, inverse_condition, sign, solve
+from penalopt.engine.linalg import JIT, PARTITIONED, conditioning, inverse_condition, sign, solve
 
 # the engine's option slots in the settings array S (float64, built by EngineMechanism)
 S_ITER_MAX, S_TOL, S_MODE, S_EPS, S_NEED_VALUE = 0, 1, 2, 3, 4
@@ -90,6 +90,11 @@ def _no_checks(p, u, v, jv, ju, c, out):  # pragma: no cover - compiled
 
 
 @njit(**JIT)
+def _no_conditioning_measure(p, u, v, jv, ju, c):  # pragma: no cover - compiled
+    return np.nan  # never called: without the mechanism's own, partitioned conditioning is |det J_v|
+
+
+@njit(**JIT)
 def _no_kinematic_jacobian(p, u, v, jv, ju, c, out):  # pragma: no cover - compiled
     pass  # never called: without the mechanism's own, the kernel uses −J_v⁻¹ J_u (eq. 8's B_vu)
 
@@ -104,6 +109,8 @@ residual_scale = user_residual_scale if user_residual_scale is not None else _un
 checks = user_checks if user_checks is not None else _no_checks  # noqa: F821
 constraints = user_constraints if user_constraints is not None else _nothing  # noqa: F821
 design_constants = user_design_constants if user_design_constants is not None else _nothing  # noqa: F821
+OWN_CONDITIONING = user_conditioning_measure is not None  # noqa: F821
+conditioning_measure = user_conditioning_measure if OWN_CONDITIONING else _no_conditioning_measure  # noqa: F821
 OWN_KINEMATIC_JACOBIAN = user_kinematic_jacobian is not None  # noqa: F821
 kinematic_jacobian = user_kinematic_jacobian if OWN_KINEMATIC_JACOBIAN else _no_kinematic_jacobian  # noqa: F821
 
@@ -245,7 +252,10 @@ def design(d, P, C0, U, parent, order, dscale, S, reducers, n_checks, n_constrai
             break
         jac_v(p, u, v, C, jv)
         jac_u(p, u, v, C, ju)
-        measure, det = conditioning(mode, jv, ju, dscale, root_sign, jvs, w)
+        if OWN_CONDITIONING and mode == PARTITIONED:  # the mechanism's own normalised measure, no sign rule
+            measure, det = conditioning_measure(p, u, v, jv, ju, C), np.nan
+        else:
+            measure, det = conditioning(mode, jv, ju, dscale, root_sign, jvs, w)
         if pos == 0:
             root_sign = sign(det)
         if measure < cmin:

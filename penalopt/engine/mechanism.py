@@ -62,6 +62,7 @@ class EngineMechanism(Mechanism):
 
     initial_guess = residual = quantities = values = None
     jac_v = jac_u = residual_scale = checks = constraints = kinematic_jacobian = design_constants = None
+    conditioning_measure = None  # (p, u, v, jv, ju, c) → float: the partitioned test's measure instead of |det J_v|
     n_design_constants: ClassVar[int] = 0  # the size of design_constants' out
 
     def __init_subclass__(cls, **kwargs):

@@ -104,7 +104,7 @@ class WorkspaceMechanism(EngineMechanism):
     Options = WorkspaceOptions
     input_name = "pose"
     default_length: ClassVar[float] = 1.0  # L where the study gives none (a robot sets its own)
-    dexterity: ClassVar[Threshold] = DEXTERITY  # a robot may set another default ε (0: the test off)
+    dexterity: ClassVar[Threshold | None] = DEXTERITY  # a robot may set another default ε, or None: no such test
     reasons = {"inverse_condition_below_eps": "1/κ₂ of the kinematic Jacobian is below ε at {where} "
                                               "(near a parallel singularity)"}
 
@@ -112,7 +112,8 @@ class WorkspaceMechanism(EngineMechanism):
         # the dexterity ε joins the robot's own thresholds (set in the class's dict, the engine's
         # base keeps it beside det J_v and the scaled and global tests)
         own = cls.__dict__.get("thresholds", getattr(cls, "_own_thresholds", ()))
-        cls.thresholds = (cls.dexterity,) + tuple(t for t in own if t.name != cls.dexterity.name)
+        extra = () if cls.dexterity is None else (cls.dexterity,)
+        cls.thresholds = extra + tuple(t for t in own if cls.dexterity is None or t.name != cls.dexterity.name)
         super().__init_subclass__(**kwargs)
 
     @staticmethod
@@ -195,7 +196,7 @@ class WorkspaceMechanism(EngineMechanism):
         length, param, power = self._length()
         weights = np.where(angular > 0, RAD / length, 1.0)
         region = 1.0 if self.config.region == "candidate" else 0.0
-        ik_eps = self.eps[self.dexterity.name]
+        ik_eps = 0.0 if self.dexterity is None else self.eps[self.dexterity.name]
         return np.concatenate([[1.0, region, self.config.threshold, *slot, param, power, ik_eps], weights, angular])
 
     def _length(self) -> tuple[float, float, float]:

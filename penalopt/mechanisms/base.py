@@ -191,6 +191,9 @@ class Mechanism:
     # True: evaluate() takes ``probe`` (one configuration index per design, −1 for none) and,
     # when only feasibility is asked, tests that configuration first
     accepts_probe: ClassVar[bool] = False
+    # the objectives a multi-objective study of it trades by default (`penalopt init` with nsga2):
+    # None, all of them; a robot whose indices need different regions names a pair that go together
+    front_objectives: ClassVar[tuple[str, ...] | None] = None
     path_options: ClassVar[tuple[str, ...]] = ()  # options naming files, read relative to the study file
 
     def __init_subclass__(cls, **kwargs):

@@ -11,8 +11,8 @@ Its GDI comes from the protocol's dexterity machinery: J = A_inv (rows
 Differences from hunt.py, all of them deliberate so that the verdicts and the GDI are the same:
 the continuation starts each pose from its parent's crank angles without a tangent predictor
 (``jac_u`` is zero; hunt.py has none), the conditioning test is hunt.py's normalised
-∏|cos γ_i| ≥ ε given as a check (engine's own det test and dexterity test off), whose margin
-∏cos²γ/ε² − 1 is hunt.py's. What it lacks: hunt.py's closed-form margin without Newton–Raphson,
+∏|cos γ_i| ≥ ε (``conditioning_measure``), and there is no dexterity test. The margin is the
+engine's (∏|cos γ_i| − ε)/ε where hunt.py gives ∏cos²γ_i/ε² − 1: the same sign, the same pose. What it lacks: hunt.py's closed-form margin without Newton–Raphson,
 the probe of a named pose, the sharing of one design's poses among threads and its fused
 eigenvalue lanes. tests/test_hunt_workspace.py holds the two equal.
 """
@@ -26,7 +26,6 @@ from pydantic import Field
 
 from ..engine.build import jit
 from ..engine.workspace import Grid, WorkspaceMechanism, WorkspaceOptions
-from .base import Threshold
 from .hunt import HuntPlatform
 
 DEG = math.pi / 180.0
@@ -51,18 +50,13 @@ class HuntWorkspace(WorkspaceMechanism):
     objectives = {"gdi": HuntPlatform.objectives["gdi"]}
     pose = (("x", "mm"), ("y", "mm"), ("z", "mm"), ("roll", "deg"), ("pitch", "deg"), ("yaw", "deg"))
     n_dependent = 6
-    # the engine's det J_v test and the dexterity test are off (ε = 0): hunt.py's normalised
-    # determinant is the check below, under hunt.py's threshold name
-    det_threshold = Threshold("det_jv", "-", 0.0, "|det J_v| (off: the check det is hunt.py's test)")
-    dexterity = Threshold("inverse_condition", "-", 0.0, "1/κ₂(J) at every pose (off, as in hunt.py)")
-    thresholds = (HuntPlatform.thresholds[0],)
-    check_codes = ("det_jv_below_eps",)
+    # partitioned conditioning is hunt.py's normalised determinant (conditioning_measure), under
+    # hunt.py's threshold; no dexterity test (hunt.py has none: a pose of 1/κ = 0 lowers the GDI)
+    det_threshold = HuntPlatform.thresholds[0]
+    dexterity = None
     Options = HuntWorkspaceOptions
     default_bounds = HuntPlatform.default_bounds
     default_reference = HuntPlatform.default_reference
-
-    def constants(self):
-        return np.array([self.eps["det"]])
 
     def pose_scales(self):
         return np.ones(6)
@@ -80,7 +74,7 @@ class HuntWorkspace(WorkspaceMechanism):
         _rotation(u, rot)
         pt = np.empty(3)
         for i in range(6):
-            g = c[1 + i * LEG:1 + (i + 1) * LEG]
+            g = c[i * LEG:(i + 1) * LEG]
             _platform_point(p, u, rot, g, pt)
             d0, d1, d2 = pt[0] - g[0], pt[1] - g[1], pt[2] - g[2]
             du = d0 * g[6] + d1 * g[7] + d2 * g[8]
@@ -109,7 +103,7 @@ class HuntWorkspace(WorkspaceMechanism):
         out[:, :] = 0.0
 
     @staticmethod
-    def checks(p, u, v, jv, ju, c, out):  # ∏cos²γ_i/ε² − 1 ≥ 0 ⟺ ∏|cos γ_i| ≥ ε (hunt.py's margin)
+    def conditioning_measure(p, u, v, jv, ju, c):  # hunt.py's normalised det: ∏ |cos γ_i| over the legs
         t = np.empty((6, 12))
         _terms(p, u, v, c, t)
         prod = 1.0
@@ -118,7 +112,7 @@ class HuntWorkspace(WorkspaceMechanism):
             e2 = t[i, 3] * t[i, 3] + t[i, 4] * t[i, 4] + t[i, 5] * t[i, 5]
             cos = abs(t[i, 11]) / (math.sqrt(s2) * math.sqrt(e2))
             prod *= cos if math.isfinite(cos) else 0.0
-        out[0] = (prod * prod) / (c[0] * c[0]) - 1.0
+        return prod
 
     @staticmethod
     def kinematic_jacobian(p, u, v, jv, ju, c, out):  # A_inv per unit of u (the angular columns per degree)
@@ -193,7 +187,7 @@ def _terms(p, u, v, c, t):  # pragma: no cover - compiled
     pt = np.empty(3)
     li, ls2 = p[1], p[2] * p[2]
     for i in range(6):
-        g = c[1 + i * LEG:1 + (i + 1) * LEG]
+        g = c[i * LEG:(i + 1) * LEG]
         _platform_point(p, u, rot, g, pt)
         cph, sph = math.cos(v[i]), math.sin(v[i])
         c0 = li * (cph * g[6] + sph * g[9])

@@ -27,7 +27,7 @@ class RPR3Options(WorkspaceOptions):
         default_factory=lambda: Grid(grid={"x": [-40.0, 40.0, 20.0], "y": [-40.0, 40.0, 20.0], "phi": [-20.0, 20.0, 10.0]}),
         description="poses (x, y in mm, phi in deg): a grid, a list or one pose")
     rho_min: float = Field(0.0, ge=0, description="shortest leg, mm")
-    rho_max: float = Field(math.inf, gt=0, description="longest leg, mm")
+    rho_max: float | None = Field(None, gt=0, description="longest leg, mm; null: no limit")
 
 
 class RPR3(WorkspaceMechanism):
@@ -39,6 +39,7 @@ class RPR3(WorkspaceMechanism):
     pose = (("x", "mm"), ("y", "mm"), ("phi", "deg"))
     objectives = {**INDEX_OBJECTIVES,
                   "size": Objective("size", "min", "mm", "radius of the base joints' circle, Rb")}
+    front_objectives = ("gdi", "size")  # dexterity against size (workspace_fraction needs another region)
     n_dependent = 3
     det_threshold = Threshold("det", "-", 1e-9, "|det J_v| = 1 (J_v = −I): the legs are never singular")
     check_codes = ("leg_too_short", "leg_too_long")
@@ -46,9 +47,13 @@ class RPR3(WorkspaceMechanism):
                "leg_too_long": "a leg is longer than rho_max at {where}"}
     Options = RPR3Options
     default_length = 100.0  # mm
+    # what `penalopt init rpr3` writes (configs/rpr3.yaml's)
+    default_bounds = {"Rb": (100.0, 300.0), "rp": (20.0, 150.0), "beta": (-90.0, 90.0)}
+    default_reference = {"Rb": 200.0, "rp": 60.0, "beta": 30.0}
 
     def constants(self):
-        return np.array([self.config.rho_min, self.config.rho_max])
+        rho_max = self.config.rho_max
+        return np.array([self.config.rho_min, math.inf if rho_max is None else rho_max])
 
     def pose_scales(self):
         return np.array([1.0, 1.0, 1.0])
