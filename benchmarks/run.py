@@ -32,6 +32,8 @@ Sections (``--only`` takes a comma-separated list of these names):
                 penalised evaluations/s at batch 10 and 200, model calls per infeasible design with a
                 boolean check and with a margin, compile time and a second run from the cache
                 (benchmarks/engine.py)
+    workspace   the Hunt platform on the workspace protocol (the generic engine) beside hunt.py's
+                own kernel: penalised evaluations/s at batch 1, 10 and 200 (benchmarks/workspace.py)
 
 Every figure is a median over repeats where repeats are made. The machine facts and
 the load average are printed with the table, because the figures depend on both.
@@ -63,10 +65,11 @@ from benchmarks import baseline  # noqa: E402
 from benchmarks.common import (CONFIGS, ROOT, Report, designs_near, fit_exponent, fmt_rate, hunt_study,  # noqa: E402,F401
                                load_text, machine_facts, median_time, run_child, verdict, warm_cache)
 from benchmarks.engine import bench_engine  # noqa: E402
+from benchmarks.workspace import bench_workspace  # noqa: E402
 from benchmarks.protocol import bench_protocol  # noqa: E402
 
 SECTIONS = ("throughput", "ga", "mainjob", "costmodel", "scaling", "ejector", "peers", "sweep", "protocol",
-            "yardstick", "cma", "border", "startup", "engine")
+            "yardstick", "cma", "border", "startup", "engine", "workspace")
 TARGET_GDI = 58.5
 
 
@@ -512,7 +515,7 @@ from benchmarks.cost_model import bench_border, bench_costmodel, bench_mainjob  
 BENCHES = {"throughput": bench_throughput, "ga": bench_ga, "mainjob": bench_mainjob, "costmodel": bench_costmodel,
            "scaling": bench_scaling, "ejector": bench_ejector, "peers": bench_peers, "sweep": bench_sweep,
            "protocol": bench_protocol, "border": bench_border, "startup": bench_startup,
-           "engine": bench_engine}
+           "engine": bench_engine, "workspace": bench_workspace}
 
 
 def _register_yardsticks() -> None:
