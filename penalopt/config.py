@@ -225,56 +225,78 @@ def unfilled_fields(node: Any, path: str = "") -> list[str]:
 
 def validate_study(data: dict[str, Any], *, file: str) -> StudySpec:
     """Schema checks plus the checks that need the registries (names, bounds, G inside)."""
+    spec = _schema(data, file)
+    mech = resolve_mechanism(spec, file=file)
+    _check_objectives(spec, mech, file)
+    resolve_option_paths(spec, mech, file=file)
+    units = _parameter_units(spec, mech, file)
+    _check_design(spec, units, {k: 0.0 for k in spec.parameters}, "parameters", file, inside=False)
+    _check_bounds(spec, units, file)
+    _check_design(spec, units, spec.penalty.G, "penalty.G", file, inside=True)
+    if spec.start is not None:
+        _check_design(spec, units, spec.start, "start", file, inside=True)
+    _check_penalty(spec, mech, file)
+    split_optimizer(spec, file=file)
+    _check_strategy(spec, resolve_optimizer(spec, file=file), file)
+    return spec
+
+
+def _schema(data: dict[str, Any], file: str) -> StudySpec:
+    """The study's own schema: no field left to fill, finite numbers, the pydantic model."""
     todo = unfilled_fields(data)
     if todo:
         raise ConfigError(f"{len(todo)} field{'s' if len(todo) > 1 else ''} left to fill (replace {FILL} with a value): "
                           + ", ".join(todo), file=file)
     _check_finite(data, "", file)
     try:
-        spec = StudySpec.model_validate(data)
+        return StudySpec.model_validate(data)
     except ValidationError as exc:
         raise _pydantic_error(exc, file, allowed=_allowed_keys()) from None
 
+
+def _parameter_units(spec: StudySpec, mech: type, file: str) -> dict[str, str]:
+    """{name: unit} of the mechanism's parameters under the study's options (which may define them)."""
     from .mechanisms.base import MechanismOptionError
 
-    mname = spec.mechanism.name
-    mech = resolve_mechanism(spec, file=file)
-    _check_objectives(spec, mech, file)
-    resolve_option_paths(spec, mech, file=file)
     try:
         parameters = mech.parameters_for(mech.validate_options(spec.mechanism.options))
     except MechanismOptionError as exc:
         raise ConfigError(str(exc), file=file, field=f"mechanism.options.{exc.option}" if exc.option else "mechanism.options") from None
-    names = [p.name for p in parameters]
-    units = {p.name: p.unit for p in parameters}
+    return {p.name: p.unit for p in parameters}
 
-    def check_design(design: dict[str, float], field: str, inside: bool) -> None:
-        for key in design:
-            if key not in units:
-                raise ConfigError(f"unknown parameter {key!r}{_suggest(key, names)}; {mname} has: {', '.join(names)}",
-                                  file=file, field=f"{field}.{key}")
-        missing = [n for n in names if n not in design]
-        if missing:
-            raise ConfigError(f"missing parameter(s) {', '.join(missing)}; {mname} needs all of: {', '.join(names)}",
-                              file=file, field=field)
-        if inside:
-            for n in names:
-                b = spec.parameters[n]
-                if not b.lower <= design[n] <= b.upper:
-                    raise ConfigError(f"{design[n]} {units[n]} is outside the bounds [{b.lower}, {b.upper}] {units[n]}",
-                                      file=file, field=f"{field}.{n}")
 
-    check_design({k: 0.0 for k in spec.parameters}, "parameters", inside=False)
+def _check_design(spec: StudySpec, units: dict[str, str], design: dict[str, float], field: str, file: str,
+                  *, inside: bool) -> None:
+    """Every parameter named once and known; with ``inside``, within the study's bounds."""
+    mname, names = spec.mechanism.name, list(units)
+    for key in design:
+        if key not in units:
+            raise ConfigError(f"unknown parameter {key!r}{_suggest(key, names)}; {mname} has: {', '.join(names)}",
+                              file=file, field=f"{field}.{key}")
+    missing = [n for n in names if n not in design]
+    if missing:
+        raise ConfigError(f"missing parameter(s) {', '.join(missing)}; {mname} needs all of: {', '.join(names)}",
+                          file=file, field=field)
+    if inside:
+        for n in names:
+            b = spec.parameters[n]
+            if not b.lower <= design[n] <= b.upper:
+                raise ConfigError(f"{design[n]} {units[n]} is outside the bounds [{b.lower}, {b.upper}] {units[n]}",
+                                  file=file, field=f"{field}.{n}")
+
+
+def _check_bounds(spec: StudySpec, units: dict[str, str], file: str) -> None:
     for n, b in spec.parameters.items():
         if not b.lower < b.upper:
             raise ConfigError(f"lower ({b.lower}) must be smaller than upper ({b.upper})", file=file, field=f"parameters.{n}")
         if b.unit is not None and b.unit != units[n]:
             raise ConfigError(f"unit {b.unit!r} does not match the mechanism's unit {units[n]!r} (values are read in {units[n]})",
                               file=file, field=f"parameters.{n}.unit")
-    check_design(spec.penalty.G, "penalty.G", inside=True)
-    if spec.start is not None:
-        check_design(spec.start, "start", inside=True)
 
+
+def _check_penalty(spec: StudySpec, mech: type, file: str) -> None:
+    """The ε named are the mechanism's and positive; its conditioning; a bound where one is needed."""
+    mname = spec.mechanism.name
     thresholds = {t.name: t for t in mech.thresholds}
     for key, val in spec.penalty.eps.items():
         if key not in thresholds:
@@ -288,10 +310,6 @@ def validate_study(data: dict[str, Any], *, file: str) -> StudySpec:
     if spec.penalty.extension == "discontinuous" and spec.penalty.bound is None:
         raise ConfigError("the discontinuous extension needs a bound: a value no better than any feasible design's",
                           file=file, field="penalty.bound")
-
-    split_optimizer(spec, file=file)
-    _check_strategy(spec, resolve_optimizer(spec, file=file), file)
-    return spec
 
 
 def _check_objectives(spec: StudySpec, mech: type, file: str) -> None:
