@@ -150,7 +150,6 @@ def study_template(mechanism: str, objective: str | None = None, optimizer: str 
         opt_cls = OPTIMIZERS.resolve(opt_name)
     except PluginError as exc:
         raise ConfigError(str(exc), field="--optimizer") from None
-    obj = objectives[objective]
     # a multi-objective optimiser: a study of every objective of the mechanism (docs/multiobjective.md)
     multi = bool(getattr(opt_cls, "multi_objective", False))
     if multi and cls.front_objectives:
@@ -158,83 +157,105 @@ def study_template(mechanism: str, objective: str | None = None, optimizer: str 
     if multi and len(objectives) < 2:
         raise ConfigError(f"{opt_name} optimises several objectives, and {cls.name} has one ({objective}); "
                           "choose a single-objective optimizer", field="--optimizer")
-    params = list(cls.parameters)
-    bounds = {p.name: (_parameter_default(cls, p, "lower"), _parameter_default(cls, p, "upper")) for p in params}
-    reference = {p.name: _parameter_default(cls, p, "reference") for p in params}
-    todo = sum(v == FILL for b in bounds.values() for v in b) + sum(v == FILL for v in reference.values())
-    pen = PenaltySpec.model_fields
-    spec = StudySpec.model_fields
-
-    plugin = f" --file {Path(file).as_posix()}" if file is not None else ""
-    out = [f"# A study of the {cls.name} mechanism: {getattr(cls, 'description', '')}".rstrip(": "),
-           f"# Written by `penalopt init {mechanism}{plugin}" + ("" if multi else f" --objective {objective}")
-           + f" --optimizer {opt_name}`.",
-           "# Check it with `penalopt validate FILE`, run it with `penalopt run FILE`."]
-    if todo:
-        out.append(f"# {todo} value{'s are' if todo > 1 else ' is'} marked {FILL}: replace each with a number "
-                   "(validate lists those left).")
-    out.append(_line(0, "name", study_name(cls, "front" if multi else objective),
-                     "names the run folder OUTPUT/NAME/OPTIMIZER-seedN"))
-    sense = "maximised" if obj.sense == "max" else "minimised"
-    out.append(_line(0, "description", f"{cls.name}, " + (" against ".join(objectives) if multi
-                                                          else f"{obj.name} ({sense})")))
-
-    out.append(_line(0, "mechanism", _BLOCK))
-    out.append(_line(2, "name", mechanism, "" if file is None else "the class defined in the file below"))
-    if file is not None:
-        where = os.path.relpath(Path(file).resolve(), Path(study_dir or ".").resolve())
-        out.append(_line(2, "file", Path(where).as_posix(), "the plug-in, relative to this study file"))
-    others = [f"{o.name} ({o.sense}, {o.unit})" for o in objectives.values() if o.name != objective]
-    sense = "maximised" if obj.sense == "max" else "minimised"
-    if multi:
-        out.append(_line(2, "objectives", list(objectives), "several objectives: "
-                         + ", ".join(f"{o.name} ({o.sense}, {o.unit})" for o in objectives.values())))
-    else:
-        out.append(_line(2, "objective", objective, f"{sense}, {obj.unit}: {obj.description}"))
-    if others and not multi:
-        out.append(" " * 2 + f"# other objectives: {', '.join(others)}")
-    options = mechanism_options(cls)
-    if options:
-        out.append(_line(2, "options", _BLOCK, "the mechanism's own settings, defaults shown"))
-        out.extend(_line(4, name, value, comment) for name, value, comment in options)
-    else:
-        out.append(_line(2, "options", {}, "this mechanism has no options"))
-
-    out.append(_line(0, "parameters", _BLOCK, "the box the optimiser searches, in each parameter's unit"))
-    rows = [(f"  {p.name}: {{lower: {_scalar(bounds[p.name][0])}, upper: {_scalar(bounds[p.name][1])}, "
-             f"unit: {_scalar(p.unit)}}}", p.description) for p in params]
-    width = max(len(text) for text, _ in rows) + 1
-    out.extend(text.ljust(width) + (f"# {desc}" if desc else "").rstrip() for text, desc in rows)
-    out.append(_line(0, "start", None, "optional start design {name: value, …}; null: start at G"))
-
-    out.append(_line(0, "penalty", _BLOCK))
-    out.append(_line(2, "G", _BLOCK, pen["G"].description + "; it must assemble"))
-    for p in params:
-        out.append(_line(4, p.name, reference[p.name], p.unit))
-    if multi:
-        out.append(_line(2, "slope", {o: _field_default(pen["slope"]) for o in objectives},
-                         "s ≥ 0 of each objective, in its unit per unit of d"))
-    else:
-        out.append(_line(2, "slope", _field_default(pen["slope"]), _field_comment(pen["slope"], f"here {obj.unit} per unit of d")))
-    out.append(_line(2, "eps", _BLOCK if cls.thresholds else {}, pen["eps"].description))
-    for t in cls.thresholds:
-        out.append(_line(4, t.name, float(t.default), f"[{t.unit}] {t.description}"))
-    for key in [k for k in pen if k not in ("G", "slope", "eps")]:
-        out.append(_line(2, key, _field_default(pen[key]), _field_comment(pen[key])))
-
-    if multi:
-        out.append(_line(0, "hypervolume_reference", None, "{objective: value}: where the front's hypervolume is "
-                         "measured from; null: f(G)"))
-    out.append(_line(0, "optimizer", _BLOCK))
-    out.append(_line(2, "name", opt_name, "one of: " + ", ".join(sorted(OPTIMIZERS.available()))))
-    for key, info in opt_cls.Options.model_fields.items():
-        out.append(_line(2, key, _field_default(info), _field_comment(info)))
-    out.append("  # stopping tests, shared by every optimiser: any one that is set ends the run (null: not used)")
-    for key, info in Termination.model_fields.items():
-        value = DEFAULT_BUDGET if key == "max_evaluations" else _field_default(info)
-        out.append(_line(2, key, value, _field_comment(info)))
-
+    t = _Template(cls, mechanism, objectives, objective, opt_name, opt_cls, multi)
+    out = t.header(file) + t.mechanism(file, study_dir) + t.parameters() + t.penalty() + t.optimizer()
     out.append(_line(0, "seed", 1, "seeds every random draw: same seed, same results"))
-    out.append(_line(0, "output", _field_default(spec["output"]), "folder of the run folders"))
-    out.append(_line(0, "workers", _field_default(spec["workers"]), "processes evaluating each population"))
+    out.append(_line(0, "output", _field_default(StudySpec.model_fields["output"]), "folder of the run folders"))
+    out.append(_line(0, "workers", _field_default(StudySpec.model_fields["workers"]), "processes evaluating each population"))
     return "\n".join(out) + "\n"
+
+
+class _Template:
+    """The blocks of a study file, each a list of lines (study_template joins them)."""
+
+    def __init__(self, cls, mechanism, objectives, objective, opt_name, opt_cls, multi):
+        self.cls, self.mechanism_name, self.objectives, self.objective = cls, mechanism, objectives, objective
+        self.opt_name, self.opt_cls, self.multi = opt_name, opt_cls, multi
+        self.obj = cls.objectives[objective]
+        self.params = list(cls.parameters)
+        self.bounds = {p.name: (_parameter_default(cls, p, "lower"), _parameter_default(cls, p, "upper"))
+                       for p in self.params}
+        self.reference = {p.name: _parameter_default(cls, p, "reference") for p in self.params}
+
+    def header(self, file) -> list[str]:
+        cls, multi, obj = self.cls, self.multi, self.obj
+        todo = sum(v == FILL for b in self.bounds.values() for v in b) + sum(v == FILL for v in self.reference.values())
+        plugin = f" --file {Path(file).as_posix()}" if file is not None else ""
+        out = [f"# A study of the {cls.name} mechanism: {getattr(cls, 'description', '')}".rstrip(": "),
+               f"# Written by `penalopt init {self.mechanism_name}{plugin}" + ("" if multi else f" --objective {self.objective}")
+               + f" --optimizer {self.opt_name}`.",
+               "# Check it with `penalopt validate FILE`, run it with `penalopt run FILE`."]
+        if todo:
+            out.append(f"# {todo} value{'s are' if todo > 1 else ' is'} marked {FILL}: replace each with a number "
+                       "(validate lists those left).")
+        out.append(_line(0, "name", study_name(cls, "front" if multi else self.objective),
+                         "names the run folder OUTPUT/NAME/OPTIMIZER-seedN"))
+        sense = "maximised" if obj.sense == "max" else "minimised"
+        out.append(_line(0, "description", f"{cls.name}, " + (" against ".join(self.objectives) if multi
+                                                              else f"{obj.name} ({sense})")))
+        return out
+
+    def mechanism(self, file, study_dir) -> list[str]:
+        obj, multi = self.obj, self.multi
+        out = [_line(0, "mechanism", _BLOCK),
+               _line(2, "name", self.mechanism_name, "" if file is None else "the class defined in the file below")]
+        if file is not None:
+            where = os.path.relpath(Path(file).resolve(), Path(study_dir or ".").resolve())
+            out.append(_line(2, "file", Path(where).as_posix(), "the plug-in, relative to this study file"))
+        others = [f"{o.name} ({o.sense}, {o.unit})" for o in self.cls.objectives.values() if o.name != self.objective]
+        sense = "maximised" if obj.sense == "max" else "minimised"
+        if multi:
+            out.append(_line(2, "objectives", list(self.objectives), "several objectives: "
+                             + ", ".join(f"{o.name} ({o.sense}, {o.unit})" for o in self.objectives.values())))
+        else:
+            out.append(_line(2, "objective", self.objective, f"{sense}, {obj.unit}: {obj.description}"))
+        if others and not multi:
+            out.append(" " * 2 + f"# other objectives: {', '.join(others)}")
+        options = mechanism_options(self.cls)
+        if options:
+            out.append(_line(2, "options", _BLOCK, "the mechanism's own settings, defaults shown"))
+            out.extend(_line(4, name, value, comment) for name, value, comment in options)
+        else:
+            out.append(_line(2, "options", {}, "this mechanism has no options"))
+        return out
+
+    def parameters(self) -> list[str]:
+        out = [_line(0, "parameters", _BLOCK, "the box the optimiser searches, in each parameter's unit")]
+        b = self.bounds
+        rows = [(f"  {p.name}: {{lower: {_scalar(b[p.name][0])}, upper: {_scalar(b[p.name][1])}, "
+                 f"unit: {_scalar(p.unit)}}}", p.description) for p in self.params]
+        width = max(len(text) for text, _ in rows) + 1
+        out.extend(text.ljust(width) + (f"# {desc}" if desc else "").rstrip() for text, desc in rows)
+        out.append(_line(0, "start", None, "optional start design {name: value, …}; null: start at G"))
+        return out
+
+    def penalty(self) -> list[str]:
+        pen = PenaltySpec.model_fields
+        out = [_line(0, "penalty", _BLOCK), _line(2, "G", _BLOCK, pen["G"].description + "; it must assemble")]
+        out.extend(_line(4, p.name, self.reference[p.name], p.unit) for p in self.params)
+        if self.multi:
+            out.append(_line(2, "slope", {o: _field_default(pen["slope"]) for o in self.objectives},
+                             "s ≥ 0 of each objective, in its unit per unit of d"))
+        else:
+            out.append(_line(2, "slope", _field_default(pen["slope"]),
+                             _field_comment(pen["slope"], f"here {self.obj.unit} per unit of d")))
+        out.append(_line(2, "eps", _BLOCK if self.cls.thresholds else {}, pen["eps"].description))
+        out.extend(_line(4, t.name, float(t.default), f"[{t.unit}] {t.description}") for t in self.cls.thresholds)
+        out.extend(_line(2, key, _field_default(pen[key]), _field_comment(pen[key]))
+                   for key in pen if key not in ("G", "slope", "eps"))
+        return out
+
+    def optimizer(self) -> list[str]:
+        out = []
+        if self.multi:
+            out.append(_line(0, "hypervolume_reference", None, "{objective: value}: where the front's hypervolume is "
+                             "measured from; null: f(G)"))
+        out += [_line(0, "optimizer", _BLOCK),
+                _line(2, "name", self.opt_name, "one of: " + ", ".join(sorted(OPTIMIZERS.available())))]
+        out.extend(_line(2, key, _field_default(info), _field_comment(info))
+                   for key, info in self.opt_cls.Options.model_fields.items())
+        out.append("  # stopping tests, shared by every optimiser: any one that is set ends the run (null: not used)")
+        for key, info in Termination.model_fields.items():
+            value = DEFAULT_BUDGET if key == "max_evaluations" else _field_default(info)
+            out.append(_line(2, key, value, _field_comment(info)))
+        return out
