@@ -438,6 +438,6 @@ def test_shell_completion_completes_commands_mechanisms_and_optimizers():
                           timeout=60)
     assert set(done.stdout.split()) == {"init"}, (done.stdout, done.stderr)
     # ... and completes names from the registries
-    assert _complete("penalopt init h", 2) == {"hunt"}
+    assert _complete("penalopt init h", 2) == {"hunt", "hunt-workspace"}
     assert _complete("penalopt init hunt --optimizer ", 4) == set(OPTIMIZERS.available())
     assert {"run", "show", "report", "sweep", "init"} <= _complete("penalopt ", 1)
