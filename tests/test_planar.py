@@ -148,19 +148,32 @@ def test_jansen_foot_path_matches_an_independent_circle_intersection():
     assert -93 < foot[:, 1].min() < -90
 
 
-def test_compiled_and_numpy_continuations_agree_on_random_designs():
-    for cfg in ("fourbar-path.yaml", "strider.yaml"):
-        out = {}
-        for kernel in ("compiled", "numpy"):
-            study = build_study(load_study(CONFIGS / cfg, [f"mechanism.options.kernel={kernel}"]), file=str(CONFIGS / cfg))
-            rng = np.random.default_rng(3)
-            x = study.objective.reference * (1 + rng.normal(0, 0.3, (40, len(study.names))))
-            out[kernel] = study.mechanism.solve(x)
-        a, b = out["compiled"], out["numpy"]
-        assert (a.converged == b.converged).all() and a.converged.any() and not a.converged.all()
-        ok = a.converged
-        np.testing.assert_allclose(a.v[ok], b.v[ok], atol=1e-9)
-        np.testing.assert_allclose(a.jv[ok], b.jv[ok], atol=1e-9)
+@pytest.mark.parametrize("cfg", ["fourbar-path.yaml", "fourbar-pyslvs.yaml", "fourbar-timed.yaml", "jansen.yaml",
+                                 "strider.yaml"])
+def test_engine_and_numpy_paths_agree_on_random_designs(cfg):
+    """kernel: compiled (the engine, planar_kernel's functions) against kernel: numpy (the protocol's
+    own continuation, planar_kinematics): the same verdicts, reasons and Newton updates on every
+    design, and the same values, conditioning and coordinates."""
+    out = {}
+    for kernel in ("compiled", "numpy"):
+        study = build_study(load_study(CONFIGS / cfg, [f"mechanism.options.kernel={kernel}"]), file=str(CONFIGS / cfg))
+        rng = np.random.default_rng(3)
+        x = study.objective.reference * (1 + rng.normal(0, 0.3, (40, len(study.names))))
+        x = np.vstack([study.objective.reference, x])
+        out[kernel] = study.mechanism.evaluate(x), study.mechanism.solve(x[:1])
+    (a, ca), (b, cb) = out["compiled"], out["numpy"]
+    assert a.feasible.any() and not a.feasible.all()  # both kinds of design are compared
+    np.testing.assert_array_equal(a.feasible, b.feasible)
+    np.testing.assert_array_equal(a.reason, b.reason)
+    np.testing.assert_array_equal(a.nr_iterations, b.nr_iterations)
+    # both stop Newton at |h|/scale ≤ 1e-10 after the same steps, which differ in rounding only
+    # (h/scale per row against h, the determinant by our LU against numpy's): 1e-15 of the
+    # lengths, amplified by J_v⁻¹ near the border; 1e-9 leaves room for that
+    np.testing.assert_allclose(a.raw_value, b.raw_value, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(a.conditioning, b.conditioning, rtol=1e-9, atol=1e-12)
+    assert ca.converged.all() and cb.converged.all()  # G: the whole motion
+    np.testing.assert_allclose(ca.v, cb.v, atol=1e-9)
+    np.testing.assert_allclose(ca.jv, cb.jv, atol=1e-9)
 
 
 def test_jacobians_match_finite_differences_with_points_and_sliders():

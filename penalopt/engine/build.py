@@ -32,7 +32,8 @@ from .linalg import JIT as JIT_OPTIONS
 TEMPLATE = Path(__file__).with_name("kernel.py")
 SHARED = Path(__file__).with_name("linalg.py")  # compiled into every kernel: part of its digest
 REQUIRED = ("initial_guess", "residual", "quantities", "values")
-OPTIONAL = ("jac_v", "jac_u", "residual_scale", "checks", "constraints", "kinematic_jacobian")
+OPTIONAL = ("jac_v", "jac_u", "residual_scale", "checks", "constraints", "kinematic_jacobian", "prepare",
+            "jacobians")
 _BUILT: dict[str, ModuleType] = {}
 _LOCK = threading.Lock()
 

@@ -32,6 +32,7 @@ S_ITER_MAX, S_TOL, S_MODE, S_EPS, S_NEED_VALUE = 0, 1, 2, 3, 4
 # coordinate, whether the parameter's power multiplies its weight (the angular columns)
 S_INDEX, S_REGION, S_THRESHOLD, S_SLOT_GDI, S_SLOT_WORST, S_SLOT_FRACTION = 5, 6, 7, 8, 9, 10
 S_L_PARAM, S_L_POWER, S_IK_EPS, S_WEIGHTS = 11, 12, 13, 14
+S_PREPARED = -1  # the last slot: the length of prepare's numbers (0: none)
 # failure codes per design; a check j fails with CHECK + j
 OK, NON_FINITE, CONSTRAINT, NR, CONDITIONING, DEXTERITY, CHECK = 0, 1, 2, 3, 4, 5, 6
 # reducers of the per-configuration quantities
@@ -84,6 +85,11 @@ def _nothing(p, c, out):  # pragma: no cover - compiled
 
 
 @njit(**JIT)
+def _no_jacobians(p, u, v, c, h, jv, ju):  # pragma: no cover - compiled
+    pass
+
+
+@njit(**JIT)
 def _no_checks(p, u, v, jv, ju, c, out):  # pragma: no cover - compiled
     pass
 
@@ -104,18 +110,26 @@ checks = user_checks if user_checks is not None else _no_checks  # noqa: F821
 constraints = user_constraints if user_constraints is not None else _nothing  # noqa: F821
 OWN_KINEMATIC_JACOBIAN = user_kinematic_jacobian is not None  # noqa: F821
 kinematic_jacobian = user_kinematic_jacobian if OWN_KINEMATIC_JACOBIAN else _no_kinematic_jacobian  # noqa: F821
+prepare = user_prepare if user_prepare is not None else _nothing  # noqa: F821
+jacobians = user_jacobians if user_jacobians is not None else _no_jacobians  # noqa: F821
+TOGETHER = user_jacobians is not None  # noqa: F821
 
 
 @njit(**JIT)
-def newton(p, u, v, c, scale, iter_max, tol, h, jv, step, w, r):  # pragma: no cover - compiled
+def newton(p, u, v, c, scale, iter_max, tol, h, jv, step, w, r, jv_at, ju_at):  # pragma: no cover - compiled
     """Newton–Raphson in place on v (eq. 11) on the scaled residual: (converged, updates).
 
     Converged: max |h / scale| ≤ tol after fewer than iter_max updates (iter < iter_M). A step
-    that cannot be taken (J_v singular or not finite) stops it there, not converged."""
+    that cannot be taken (J_v singular or not finite) stops it there, not converged. With
+    ``jacobians`` (TOGETHER), h, J_v and J_u come from one call, and jv_at, ju_at hold them at
+    the returned v."""
     m = v.size
     it = 0
     while True:
-        residual(p, u, v, c, h)
+        if TOGETHER:
+            jacobians(p, u, v, c, h, jv_at, ju_at)
+        else:
+            residual(p, u, v, c, h)
         res = 0.0
         for q in range(m):
             h[q] /= scale[q]
@@ -128,7 +142,10 @@ def newton(p, u, v, c, scale, iter_max, tol, h, jv, step, w, r):  # pragma: no c
             return it < iter_max, it
         if it >= iter_max:
             return False, it
-        jac_v(p, u, v, c, jv)
+        if TOGETHER:
+            jv[:, :] = jv_at
+        else:
+            jac_v(p, u, v, c, jv)
         for a in range(m):
             for b in range(m):
                 jv[a, b] /= scale[a]
@@ -140,7 +157,7 @@ def newton(p, u, v, c, scale, iter_max, tol, h, jv, step, w, r):  # pragma: no c
 
 
 @njit(**JIT)
-def design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints,
+def design(d, P, C0, U, parent, order, dscale, S, reducers, n_checks, n_constraints,
            feasible, code, where, iters, cond_min, margin, raw, V, IT):  # pragma: no cover - compiled
     """Everything of design d (one row of each output)."""
     p = P[d]
@@ -151,6 +168,13 @@ def design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constrain
         if not math.isfinite(p[j]):
             code[d] = NON_FINITE
             return
+    n_prepared = int(S[S_PREPARED])
+    if n_prepared > 0:  # the design's own numbers, computed once, after the constants (``prepare``)
+        C = np.empty(C0.size + n_prepared)
+        C[:C0.size] = C0
+        prepare(p, C0, C[C0.size:])
+    else:
+        C = C0
     if n_constraints > 0:
         g = np.empty(n_constraints)
         constraints(p, C, g)
@@ -221,7 +245,7 @@ def design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constrain
                 for t in range(k):
                     dv += b_all[a, s, t] * (u[t] - U[a, t])
                 v[s] = v_all[a, s] + (dv if math.isfinite(dv) else 0.0)
-        ok, it = newton(p, u, v, C, scale, iter_max, tol, h, jvs, step, w, r)
+        ok, it = newton(p, u, v, C, scale, iter_max, tol, h, jvs, step, w, r, jv, ju)
         for s in range(m):
             V[d, i, s] = v[s]
             v_all[i, s] = v[s]
@@ -235,8 +259,9 @@ def design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constrain
                 first, fcode = pos, NR
             closed = False
             break
-        jac_v(p, u, v, C, jv)
-        jac_u(p, u, v, C, ju)
+        if not TOGETHER:  # else newton's last call gave them at v
+            jac_v(p, u, v, C, jv)
+            jac_u(p, u, v, C, ju)
         measure, det = conditioning(mode, jv, ju, dscale, root_sign, jvs, w)
         if pos == 0:
             root_sign = sign(det)

@@ -16,6 +16,8 @@ function (static method)                           out            what it is
 ``quantities(p, u, v, jv, ju, c, out)``            (reducers,)    per-configuration quantities
 ``values(p, r, c, out)``                           (objectives,)  the objectives from the reduced quantities r
 ``constraints(p, c, out)`` (optional)              (constraints,) design constraints g(p) ≤ 0
+``prepare(p, c, out)`` (optional)                  (prepared_size,) per-design numbers, appended to c
+``jacobians(p, u, v, c, h, jv, ju)`` (optional)    (m,) (m, m)    h, J_v and J_u from one call (shared terms)
 =================================================  =============  ==========================================
 
 p is the design (d,), u a configuration (k,), v the dependent coordinates (m,), c the
@@ -61,7 +63,10 @@ class EngineMechanism(Mechanism):
     parallel_from: ClassVar[int] = 32
 
     initial_guess = residual = quantities = values = None
-    jac_v = jac_u = residual_scale = checks = constraints = kinematic_jacobian = None
+    jac_v = jac_u = residual_scale = checks = constraints = kinematic_jacobian = prepare = jacobians = None
+    # the length of prepare's out: numbers of one design that every function would otherwise
+    # recompute at every call; the engine computes them once per design and appends them to c
+    prepared_size: ClassVar[int] = 0
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -152,7 +157,7 @@ class EngineMechanism(Mechanism):
         kk, m = self.u.shape[0], int(self.n_dependent)
         s = self.settings
         settings = np.concatenate([[s.iter_max, s.nr_tol, MODES[s.conditioning], self.eps_in_force(), float(need_value)],
-                                   self.index_settings()])
+                                   self.index_settings(), [self.prepared_size if type(self).prepare is not None else 0]])
         out = {"feasible": np.zeros(n, dtype=np.bool_), "code": np.zeros(n, dtype=np.int64),
                "where": np.full(n, -1, dtype=np.int64), "iterations": np.zeros(n, dtype=np.int64),
                "conditioning": np.full(n, np.nan), "margin": np.full(n, np.nan),
@@ -165,6 +170,19 @@ class EngineMechanism(Mechanism):
                len(self.check_codes), len(self.constraint_names), *out.values())
         return out
 
+    @staticmethod
+    def closed(r: dict[str, np.ndarray]) -> np.ndarray:
+        """(n,) bool: the designs of ``run``'s outputs whose loops closed at every configuration
+        (feasible, or failed only the conditioning or a check)."""
+        return (r["code"] == 0) | (r["code"] >= 4)
+
+    def objective_values(self, designs: np.ndarray, r: dict[str, np.ndarray], need_value: bool) -> np.ndarray:
+        """The objective (n,) from ``run``'s outputs r: the compiled ``values`` by default. A mechanism
+        whose objective no per-configuration reducer expresses (one that reads the whole path, such
+        as a distance to a polyline) overrides this and computes it in numpy from r["v"]
+        (n, K, m) of the ``closed`` designs."""
+        return r["raw"][:, self.objective_index]
+
     def evaluate(self, designs: np.ndarray, need_value: bool = True) -> MechanismResult:
         r = self.run(designs, need_value)
         code, where = r["code"], r["where"]
@@ -174,7 +192,7 @@ class EngineMechanism(Mechanism):
             c = int(code[i])
             at = "" if c == 1 else "@" + (self.constraint_names[where[i]] if c == 2 else self.labels[where[i]])
             reason[i] = self.fail_codes[c] + at
-        raw = r["raw"][:, self.objective_index]
+        raw = np.asarray(self.objective_values(np.atleast_2d(np.asarray(designs, dtype=float)), r, need_value), dtype=float)
         raw = np.where(np.isfinite(raw), raw, np.nan)
         return MechanismResult(feasible=r["feasible"], value=np.where(r["feasible"], raw, np.nan), raw_value=raw,
                                reason=reason, nr_iterations=r["iterations"], conditioning=r["conditioning"],

@@ -47,9 +47,12 @@ from pathlib import Path
 from typing import Any, Literal, Union
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, field_validator, model_validator
 
-from .base import MechanismOptionError, MechanismOptions, Objective, Parameter, Threshold
+from ..engine.mechanism import EngineMechanism
+from . import planar_kernel as pk
+from . import planar_kinematics as kin
+from .base import MechanismOptionError, MechanismOptions, MechanismResult, Objective, Parameter, Threshold
 from .loop import Closure, LoopMechanism
 
 Number = Union[float, str]
@@ -147,7 +150,15 @@ class PlanarOptions(MechanismOptions):
     stride_fraction: float = Field(0.1, gt=0, le=1, description="stride: the lowest part of the path is "
                                                                 "y ≤ y_min + fraction·(y_max − y_min)")
     kernel: Literal["compiled", "numpy"] = Field(
-        "compiled", description="compiled (numba continuation) or numpy (the generic loop-closure protocol)")
+        "compiled", description="compiled (the engine, penalopt.engine) or numpy (the generic loop-closure protocol)")
+    _structure: Any = PrivateAttr(None)
+
+    @property
+    def structure(self) -> "Structure":
+        """The description compiled (compile_linkage), carried with these options."""
+        if self._structure is None:
+            self._structure = structure_of(self)
+        return self._structure
 
     @field_validator("targets")
     @classmethod
@@ -234,7 +245,7 @@ def _linear(node) -> Expr:
     raise ValueError("not allowed")
 
 
-# -- the compiled structure -------------------------------------------------------------------
+# -- the structure: the description checked and put in placement order ------------------------
 @dataclass
 class Joint:
     name: str
@@ -257,85 +268,104 @@ class Structure:
     index: dict[str, int]
 
 
-def compile_linkage(cfg: PlanarOptions) -> Structure:
-    """Check the description and put it in placement order (MechanismOptionError naming the field)."""
-    lk = cfg.linkage
-    unit = cfg.length_unit
-    params: dict[str, str] = {}  # name → unit, in order of first use
+J = "linkage.joints"
 
-    def num(value: Number, where: str, kind: str) -> Expr:
+
+class _Reader:
+    """Numbers and joint names of a description, read with the option path of each for errors;
+    the parameters in order of first use, each a length or an angle."""
+
+    def __init__(self, cfg: PlanarOptions):
+        self.unit = cfg.length_unit
+        self.names = list(cfg.linkage.joints)
+        self.params: dict[str, str] = {}  # name → unit
+
+    def num(self, value: Number, where: str, kind: str) -> Expr:
         e = parse_number(value, where)
-        u = unit if kind == "length" else "deg"
+        u = self.unit if kind == "length" else "deg"
         for name in e.terms:
-            if params.setdefault(name, u) != u:
+            if self.params.setdefault(name, u) != u:
                 raise MechanismOptionError(f"option {where!r}: parameter {name!r} is used both as a length and as "
                                            "an angle", where)
         return e
 
-    names = set(lk.joints)
-    J = "linkage.joints"
-
-    def known(name: str, where: str) -> str:
-        if name not in names:
-            raise MechanismOptionError(f"option {where!r}: no joint named {name!r}; joints: {', '.join(lk.joints)}", where)
+    def known(self, name: str, where: str) -> str:
+        if name not in self.names:
+            raise MechanismOptionError(f"option {where!r}: no joint named {name!r}; joints: {', '.join(self.names)}", where)
         return name
 
-    joints: dict[str, Joint] = {}
-    for jn, js in lk.joints.items():
-        w = f"{J}.{jn}"
-        if js.ground is not None:
-            if isinstance(js.ground, GroundFrom):
-                data = {"from": known(js.ground.from_, f"{w}.ground.from"),
-                        "length": num(js.ground.length, f"{w}.ground.length", "length"),
-                        "angle": num(js.ground.angle_deg, f"{w}.ground.angle_deg", "angle")}
-            else:
-                data = {"xy": (num(js.ground[0], f"{w}.ground", "length"), num(js.ground[1], f"{w}.ground", "length"))}
-            joints[jn] = Joint(jn, "ground", data=data)
-        elif js.crank is not None:
-            joints[jn] = Joint(jn, "crank", data={"pivot": known(js.crank.pivot, f"{w}.crank.pivot"),
-                                                 "length": num(js.crank.length, f"{w}.crank.length", "length"),
-                                                 "phase": num(js.crank.phase_deg, f"{w}.crank.phase_deg", "angle")})
-        elif js.slider is not None:
-            through = js.slider.through
-            data = {"angle": num(js.slider.angle_deg, f"{w}.slider.angle_deg", "angle"),
-                    "side": js.side or "ahead"}
-            if isinstance(through, str):
-                data["through"] = known(through, f"{w}.slider.through")
-            else:
-                data["xy"] = (num(through[0], f"{w}.slider.through", "length"), num(through[1], f"{w}.slider.through", "length"))
-            if js.side in ("left", "right"):
-                raise MechanismOptionError(f"option '{w}.side': a slider is ahead or behind along its line", f"{w}.side")
-            joints[jn] = Joint(jn, "slider", data=data)
-        elif js.link is not None:
-            data = {"on": (known(js.link[0], f"{w}.link"), known(js.link[1], f"{w}.link"))}
-            if (js.distance is None) != (js.angle_deg is None):
-                raise MechanismOptionError(f"option '{w}': a polar point needs both distance and angle_deg", w)
-            if js.distance is not None:
-                data.update(distance=num(js.distance, f"{w}.distance", "length"),
-                            angle=num(js.angle_deg, f"{w}.angle_deg", "angle"))
-            else:
-                data.update(along=num(js.along, f"{w}.along", "length"), left=num(js.left, f"{w}.left", "length"))
-            joints[jn] = Joint(jn, "point", data=data)
-        else:
-            if js.side in ("ahead", "behind"):
-                raise MechanismOptionError(f"option '{w}.side': a revolute joint is left or right of its two links' "
-                                           "joints", f"{w}.side")
-            data = {"side": js.side or "left", "of": js.of}
-            if js.of is not None:
-                for o in js.of:
-                    known(o, f"{w}.of")
-            joints[jn] = Joint(jn, "revolute", data=data)
+    def parameters(self) -> list[Parameter]:
+        return [Parameter(n, u, "length" if u == self.unit else "angle") for n, u in self.params.items()]
+
+
+def _joint(jn: str, js: JointSpec, rd: _Reader) -> Joint:
+    """One joint of the description, its numbers parsed (nothing placed yet)."""
+    w = f"{J}.{jn}"
+    if js.ground is not None:
+        g = js.ground
+        if isinstance(g, GroundFrom):
+            return Joint(jn, "ground", data={"from": rd.known(g.from_, f"{w}.ground.from"),
+                                             "length": rd.num(g.length, f"{w}.ground.length", "length"),
+                                             "angle": rd.num(g.angle_deg, f"{w}.ground.angle_deg", "angle")})
+        return Joint(jn, "ground", data={"xy": (rd.num(g[0], f"{w}.ground", "length"), rd.num(g[1], f"{w}.ground", "length"))})
+    if js.crank is not None:
+        return Joint(jn, "crank", data={"pivot": rd.known(js.crank.pivot, f"{w}.crank.pivot"),
+                                        "length": rd.num(js.crank.length, f"{w}.crank.length", "length"),
+                                        "phase": rd.num(js.crank.phase_deg, f"{w}.crank.phase_deg", "angle")})
+    if js.slider is not None:
+        return _slider(jn, js, rd)
+    if js.link is not None:
+        return _point(jn, js, rd)
+    if js.side in ("ahead", "behind"):
+        raise MechanismOptionError(f"option '{w}.side': a revolute joint is left or right of its two links' "
+                                   "joints", f"{w}.side")
+    for o in js.of or ():
+        rd.known(o, f"{w}.of")
+    return Joint(jn, "revolute", data={"side": js.side or "left", "of": js.of})
+
+
+def _slider(jn: str, js: JointSpec, rd: _Reader) -> Joint:
+    w = f"{J}.{jn}"
+    through = js.slider.through
+    data = {"angle": rd.num(js.slider.angle_deg, f"{w}.slider.angle_deg", "angle"), "side": js.side or "ahead"}
+    if isinstance(through, str):
+        data["through"] = rd.known(through, f"{w}.slider.through")
+    else:
+        data["xy"] = (rd.num(through[0], f"{w}.slider.through", "length"), rd.num(through[1], f"{w}.slider.through", "length"))
+    if js.side in ("left", "right"):
+        raise MechanismOptionError(f"option '{w}.side': a slider is ahead or behind along its line", f"{w}.side")
+    return Joint(jn, "slider", data=data)
+
+
+def _point(jn: str, js: JointSpec, rd: _Reader) -> Joint:
+    w = f"{J}.{jn}"
+    data = {"on": (rd.known(js.link[0], f"{w}.link"), rd.known(js.link[1], f"{w}.link"))}
+    if (js.distance is None) != (js.angle_deg is None):
+        raise MechanismOptionError(f"option '{w}': a polar point needs both distance and angle_deg", w)
+    if js.distance is not None:
+        data.update(distance=rd.num(js.distance, f"{w}.distance", "length"),
+                    angle=rd.num(js.angle_deg, f"{w}.angle_deg", "angle"))
+    else:
+        data.update(along=rd.num(js.along, f"{w}.along", "length"), left=rd.num(js.left, f"{w}.left", "length"))
+    return Joint(jn, "point", data=data)
+
+
+def _links(lk: LinkageSpec, rd: _Reader) -> list[tuple[str, str, Expr, str]]:
     links = []
     for ln, (a, b, length) in lk.links.items():
         w = f"linkage.links.{ln}"
-        known(a, w)
-        known(b, w)
+        rd.known(a, w)
+        rd.known(b, w)
         if a == b:
             raise MechanismOptionError(f"option {w!r}: a link joins two different joints", w)
-        links.append((a, b, num(length, w, "length"), ln))
-    # the driver
+        links.append((a, b, rd.num(length, w, "length"), ln))
+    return links
+
+
+def _driver(lk: LinkageSpec, joints: dict[str, Joint], rd: _Reader) -> str:
+    """Mark the driven joint; its kind (crank or slider) must match the driver's values."""
     d = lk.driver
-    dj = joints.get(known(d.joint, "linkage.driver.joint"))
+    dj = joints[rd.known(d.joint, "linkage.driver.joint")]
     kind = "crank" if d.angles_deg is not None else "slider"
     if dj.kind != kind:
         raise MechanismOptionError(f"option 'linkage.driver.joint': {d.joint!r} is a {dj.kind}; "
@@ -351,91 +381,139 @@ def compile_linkage(cfg: PlanarOptions) -> Structure:
         d.values()
     except ValueError as exc:
         raise MechanismOptionError(f"option 'linkage.driver': {exc}", "linkage.driver") from None
-    # placement, dyad by dyad
+    return kind
+
+
+def _needs(j: Joint) -> int:
+    return 2 if j.kind == "revolute" else 1
+
+
+def _ready(j: Joint, links, done: set[str], used: set[str]) -> bool:
+    """Whether j can be placed from the joints in ``done`` (a dyad's two links, a slider's one)."""
+    if j.kind == "ground":
+        return "from" not in j.data or j.data["from"] in done
+    if j.kind == "crank":
+        return j.data["pivot"] in done
+    if j.kind == "point":
+        return all(o in done for o in j.data["on"])
+    if j.kind == "slider" and "through" in j.data and j.data["through"] not in done:
+        return False
+    return j.driven or len(_partners(j.name, links, done, used)) >= _needs(j)
+
+
+def _check_anchor(j: Joint, joints: dict[str, Joint]) -> None:
+    """Ground joints placed from a ground joint; cranks and slider lines about one."""
+    for key, kind, what in (("from", "ground", "ground.from"), ("pivot", "crank", "crank.pivot"),
+                            ("through", "slider", "slider.through")):
+        if j.kind == kind and key in j.data and joints[j.data[key]].kind != "ground":
+            why = {"from": f"{j.data[key]!r} is not a ground joint", "pivot": "a crank turns about a ground joint",
+                   "through": "a slider's line passes through a ground joint"}[key]
+            raise MechanismOptionError(f"option '{J}.{j.name}.{what}': {why}", f"{J}.{j.name}.{what}")
+
+
+def _hang(j: Joint, links, done: set[str], used: set[str], slot: int) -> int:
+    """Give a revolute joint or an undriven slider its links to placed joints and its slots in v;
+    the next free slot."""
+    chosen = _partners(j.name, links, done, used)[:_needs(j)]
+    j.partners = list(chosen)
+    used.update(ln for _, _, ln in chosen)
+    if j.kind == "revolute":
+        of, pair = j.data["of"], (chosen[0][0], chosen[1][0])
+        if of is not None and set(of) != set(pair):
+            raise MechanismOptionError(f"option '{J}.{j.name}.of': {j.name} is placed by its links to "
+                                       f"{pair[0]} and {pair[1]}; name those two", f"{J}.{j.name}.of")
+        j.data["sign"] = (1.0 if j.data["side"] == "left" else -1.0) * (1.0 if of is None or tuple(of) == pair else -1.0)
+    j.slot = slot
+    return slot + _needs(j)
+
+
+def _stuck(jn: str, joints: dict[str, Joint], links, done: set[str], pending: list[str]) -> MechanismOptionError:
+    j = joints[jn]
+    have = len(_partners(jn, links, done | set(pending), set()))
+    if j.kind in ("revolute", "slider") and have < _needs(j):
+        why = f"it is held by {have} link(s); a {j.kind} needs {_needs(j)} (under-constrained)"
+    else:
+        why = ("it cannot be placed dyad by dyad from the ground and the driver (each revolute joint needs "
+               "two links to joints placed before it, a slider one)")
+    return MechanismOptionError(f"option '{J}.{jn}': {why}", f"{J}.{jn}")
+
+
+def _place(joints: dict[str, Joint], links) -> tuple[list[str], int]:
+    """Placement order, dyad by dyad from the ground and the driver, and the size m of v."""
     placed: list[str] = []
     done: set[str] = set()
     used: set[str] = set()
     pending = list(joints)
     slot = 0
-
-    def ready(j: Joint) -> bool:
-        if j.kind == "ground":
-            return "from" not in j.data or j.data["from"] in done
-        if j.kind == "crank":
-            return j.data["pivot"] in done
-        if j.kind == "point":
-            return all(o in done for o in j.data["on"])
-        if j.kind == "slider" and "through" in j.data and j.data["through"] not in done:
-            return False
-        if j.driven:
-            return True
-        need = 2 if j.kind == "revolute" else 1
-        return len(_partners(j.name, links, done, used)) >= need
-
     while pending:
         progress = False
         for jn in list(pending):
             j = joints[jn]
-            if not ready(j):
+            if not _ready(j, links, done, used):
                 continue
-            if j.kind == "ground" and "from" in j.data and joints[j.data["from"]].kind != "ground":
-                raise MechanismOptionError(f"option '{J}.{jn}.ground.from': {j.data['from']!r} is not a ground joint",
-                                           f"{J}.{jn}.ground.from")
-            if j.kind == "crank" and joints[j.data["pivot"]].kind != "ground":
-                raise MechanismOptionError(f"option '{J}.{jn}.crank.pivot': a crank turns about a ground joint",
-                                           f"{J}.{jn}.crank.pivot")
-            if j.kind == "slider" and "through" in j.data and joints[j.data["through"]].kind != "ground":
-                raise MechanismOptionError(f"option '{J}.{jn}.slider.through': a slider's line passes through a "
-                                           "ground joint", f"{J}.{jn}.slider.through")
+            _check_anchor(j, joints)
             if j.kind in ("revolute", "slider") and not j.driven:
-                need = 2 if j.kind == "revolute" else 1
-                chosen = _partners(jn, links, done, used)[:need]
-                j.partners = [(other, length, ln) for other, length, ln in chosen]
-                used.update(ln for _, _, ln in chosen)
-                if j.kind == "revolute":
-                    of = j.data["of"]
-                    pair = (chosen[0][0], chosen[1][0])
-                    if of is not None and set(of) != set(pair):
-                        raise MechanismOptionError(f"option '{J}.{jn}.of': {jn} is placed by its links to "
-                                                   f"{pair[0]} and {pair[1]}; name those two", f"{J}.{jn}.of")
-                    j.data["sign"] = (1.0 if j.data["side"] == "left" else -1.0) * (1.0 if of is None or tuple(of) == pair else -1.0)
-                j.slot = slot
-                slot += 2 if j.kind == "revolute" else 1
+                slot = _hang(j, links, done, used, slot)
             placed.append(jn)
             done.add(jn)
             pending.remove(jn)
             progress = True
         if not progress:
-            jn = pending[0]
-            j = joints[jn]
-            have = len(_partners(jn, links, done | set(pending), set()))
-            need = 2 if j.kind == "revolute" else 1
-            if j.kind in ("revolute", "slider") and have < need:
-                why = f"it is held by {have} link(s); a {j.kind} needs {need} (under-constrained)"
-            else:
-                why = ("it cannot be placed dyad by dyad from the ground and the driver (each revolute joint needs "
-                       "two links to joints placed before it, a slider one)")
-            raise MechanismOptionError(f"option '{J}.{jn}': {why}", f"{J}.{jn}")
+            raise _stuck(pending[0], joints, links, done, pending)
     unused = [ln for _, _, _, ln in links if ln not in used]
     if unused:
         raise MechanismOptionError(f"option 'linkage.links.{unused[0]}': this link closes no joint's position: the "
                                    "linkage is over-constrained (it would not move)", f"linkage.links.{unused[0]}")
     if slot == 0:
         raise MechanismOptionError("option 'linkage.links': no joint moves but the driver: nothing to close", "linkage.links")
-    for opt in ("follow",):
-        value = getattr(cfg, opt)
-        if value is not None:
-            known(value, opt)
+    return placed, slot
+
+
+def _check_options(cfg: PlanarOptions, joints: dict[str, Joint], rd: _Reader) -> None:
+    """The options that name joints name joints of the description (transmission: revolute ones)."""
+    if cfg.follow is not None:
+        rd.known(cfg.follow, "follow")
     for opt in ("output", "grashof"):
         for value in getattr(cfg, opt) or ():
-            known(value, opt)
+            rd.known(value, opt)
     for value in cfg.transmission or ():
-        known(value, "transmission")
+        rd.known(value, "transmission")
         if joints[value].kind != "revolute":
             raise MechanismOptionError(f"option 'transmission': {value!r} is not a revolute joint placed by two links",
                                        "transmission")
-    parameters = [Parameter(n, u, "length" if u == unit else "angle") for n, u in params.items()]
-    return Structure(joints, placed, links, slot, d.joint, kind, parameters, {p.name: i for i, p in enumerate(parameters)})
+
+
+def compile_linkage(cfg: PlanarOptions) -> Structure:
+    """Description → structure: every joint and link read, the driver checked, the joints put in
+    placement order (MechanismOptionError naming the field at fault)."""
+    rd = _Reader(cfg)
+    joints = {jn: _joint(jn, js, rd) for jn, js in cfg.linkage.joints.items()}
+    links = _links(cfg.linkage, rd)
+    kind = _driver(cfg.linkage, joints, rd)
+    placed, m = _place(joints, links)
+    _check_options(cfg, joints, rd)
+    parameters = rd.parameters()
+    return Structure(joints, placed, links, m, cfg.linkage.driver.joint, kind, parameters,
+                     {p.name: i for i, p in enumerate(parameters)})
+
+
+# the fields compile_linkage reads, and the structures compiled in this process by their value:
+# a study validates its options more than once (the study file's check, each mechanism built
+# from it), and each validation finds the structure compiled by the first
+_STRUCTURE_FIELDS = {"linkage", "length_unit", "follow", "output", "grashof", "transmission"}
+_STRUCTURES: dict[str, Structure] = {}
+
+
+def structure_of(cfg: PlanarOptions) -> Structure:
+    """compile_linkage(cfg), once per description in a process (the structure is read-only)."""
+    key = cfg.model_dump_json(include=_STRUCTURE_FIELDS, by_alias=True)
+    got = _STRUCTURES.get(key)
+    if got is None:
+        got = compile_linkage(cfg)
+        if len(_STRUCTURES) >= 64:
+            _STRUCTURES.pop(next(iter(_STRUCTURES)))
+        _STRUCTURES[key] = got
+    return got
 
 
 def _partners(jn, links, done, used):
@@ -449,16 +527,13 @@ def _partners(jn, links, done, used):
             out.append((a, length, ln))
     return out
 
-
-def _perp(v):
-    """v rotated +90° (to the left), on the last axis."""
-    return np.stack([-v[..., 1], v[..., 0]], axis=-1)
-
-
 # -- the mechanism ----------------------------------------------------------------------------
 class PlanarLinkage(LoopMechanism):
     name = "planar"
-    runs = "compiled"  # planar_kernel.py; mechanism.options.kernel: numpy is the reference path
+    # on the engine (PlanarEngine, planar_kernel.py); mechanism.options.kernel: numpy runs this
+    # class's own loop-closure protocol, the reference path
+    runs = "compiled"
+    protocol = "engine"
     description = "a planar linkage built from its description (ground, cranks, revolute joints, sliders, links)"
     parameters = ()  # named by the description: see parameters_for
     objectives = {
@@ -483,17 +558,27 @@ class PlanarLinkage(LoopMechanism):
     n_dependent = 1  # per instance: set from the description
 
     @classmethod
+    def validate_options(cls, options) -> PlanarOptions:
+        """The typed options with the linkage compiled (a MechanismOptionError naming the field at
+        fault); options validated already are taken as they are, with their structure."""
+        if isinstance(options, PlanarOptions):
+            return options
+        cfg = super().validate_options(options)
+        _ = cfg.structure
+        return cfg
+
+    @classmethod
     def parameters_for(cls, config: PlanarOptions) -> tuple[Parameter, ...]:
-        return tuple(compile_linkage(config).parameters)
+        return tuple(config.structure.parameters)
 
     def __init__(self, objective, settings, options=None):
         cfg = type(self).validate_options(options)
-        self.structure = compile_linkage(cfg)
+        self.structure = cfg.structure
         self.n_dependent = self.structure.m
         self._objective_name = objective
         self._cfg = cfg
         self._check_objective_options(objective, cfg)
-        super().__init__(objective, settings, options)
+        super().__init__(objective, settings, cfg)
         s = self.structure
         names = [f"length>0:{ln}" for _, _, _, ln in s.links]
         names += [f"length>0:{j.name}" for j in s.joints.values() if j.kind == "crank"]
@@ -509,6 +594,7 @@ class PlanarLinkage(LoopMechanism):
         own = {"path_error": f"{unit}²", "path_error_timed": f"{unit}²", "stride": unit}
         if objective in own:  # the objective in the description's length unit
             self.objective = dataclasses.replace(self.objective, unit=own[objective])
+        self.engine = PlanarEngine(self) if cfg.kernel == "compiled" else None
 
     @staticmethod
     def _check_objective_options(objective: str, cfg: PlanarOptions) -> None:
@@ -528,7 +614,7 @@ class PlanarLinkage(LoopMechanism):
         if objective == "function_error" and cfg.output is None:
             raise MechanismOptionError("option 'output': function_error needs the output link [joint, joint]", "output")
 
-    # -- the protocol ---------------------------------------------------------------------
+    # -- the protocol (numpy: the reference path; the kinematics in planar_kinematics) ----------
     def inputs(self) -> np.ndarray:
         u = self._cfg.linkage.driver.values()
         if self._objective_name in ("path_error_timed", "function_error"):
@@ -544,218 +630,38 @@ class PlanarLinkage(LoopMechanism):
         name = "theta" if self.structure.driver_kind == "crank" else "s"
         return [f"{name}={x:.4g}{unit}" for x in self.inputs()]
 
-    def ground_positions(self, p: np.ndarray) -> dict[str, np.ndarray]:
-        s, out = self.structure, {}
-        for jn in s.order:
-            j = s.joints[jn]
-            if j.kind != "ground":
-                continue
-            if "xy" in j.data:
-                out[jn] = np.stack([e(p, s.index) for e in j.data["xy"]], axis=-1)
-            else:
-                ang = j.data["angle"](p, s.index) * DEG
-                out[jn] = out[j.data["from"]] + j.data["length"](p, s.index)[:, None] * np.stack([np.cos(ang), np.sin(ang)], -1)
-        return out
-
-    def _slider_line(self, j: Joint, p, ground):
-        s = self.structure
-        origin = ground[j.data["through"]] if "through" in j.data else np.stack([e(p, s.index) for e in j.data["xy"]], -1)
-        ang = j.data["angle"](p, s.index) * DEG
-        return origin, np.stack([np.cos(ang), np.sin(ang)], -1)
-
-    def positions(self, p: np.ndarray, u: np.ndarray, v: np.ndarray, derivatives: bool = True):
-        """Joint positions (n, 2) and, with ``derivatives``, ∂P/∂v (n, 2, m) and ∂P/∂u (n, 2).
-
-        The last call's result is kept: a Newton step asks for h and J_v at the same v.
-        """
-        last = getattr(self, "_last", None)
-        if last is not None and last[0] is p and last[1] is u and last[2] is v and (last[4] or not derivatives):
-            return last[3]
-        out = self._positions(p, u, v, derivatives)
-        self._last = (p, u, v, out, derivatives)
-        return out
-
-    def _positions(self, p, u, v, derivatives):
-        s = self.structure
-        n, m = v.shape
-        u = u[:, 0]
-        ground = self.ground_positions(p)
-        pos, dv, du = {}, {}, {}
-        zero_v, zero_u = np.zeros((n, 2, m)), np.zeros((n, 2))
-        for jn in s.order:
-            j = s.joints[jn]
-            if j.kind == "ground":
-                pos[jn], dv[jn], du[jn] = ground[jn], zero_v, zero_u
-            elif j.kind == "crank":
-                r = j.data["length"](p, s.index)[:, None]
-                ang = (u + j.data["phase"](p, s.index)) * DEG
-                e = np.stack([np.cos(ang), np.sin(ang)], -1)
-                pos[jn], dv[jn], du[jn] = pos[j.data["pivot"]] + r * e, zero_v, r * _perp(e) * DEG
-            elif j.kind == "revolute":
-                pos[jn] = v[:, j.slot:j.slot + 2]
-                if derivatives:
-                    d = np.zeros((n, 2, m))
-                    d[:, 0, j.slot] = d[:, 1, j.slot + 1] = 1.0
-                    dv[jn], du[jn] = d, zero_u
-            elif j.kind == "slider":
-                origin, e = self._slider_line(j, p, ground)
-                t = u if j.driven else v[:, j.slot]
-                pos[jn] = origin + t[:, None] * e
-                if derivatives:
-                    d = np.zeros((n, 2, m))
-                    if j.driven:
-                        dv[jn], du[jn] = d, e
-                    else:
-                        d[:, :, j.slot] = e
-                        dv[jn], du[jn] = d, zero_u
-            else:  # a point rigid with the link a → b
-                a, b = j.data["on"]
-                w = pos[b] - pos[a]
-                rho = np.linalg.norm(w, axis=-1)[:, None]
-                e = w / rho
-                al, le = self._frame_offsets(j, p)
-                pos[jn] = pos[a] + al * e + le * _perp(e)
-                if derivatives:
-                    # ∂e/∂w = (I − e eᵀ)/ρ; P = a + M e with M = [[al, −le], [le, al]]
-                    mm = np.stack([np.concatenate([al, -le], 1), np.concatenate([le, al], 1)], 1)  # (n, 2, 2)
-                    de = (np.eye(2) - e[:, :, None] * e[:, None, :]) / rho[:, :, None]
-                    k = mm @ de  # ∂P/∂w
-                    dv[jn] = dv[a] + k @ (dv[b] - dv[a])
-                    du[jn] = du[a] + (k @ (du[b] - du[a])[:, :, None])[:, :, 0]
-        return pos, dv, du
-
-    def _frame_offsets(self, j: Joint, p):
-        """(along, left) of a point in its link's frame, (n, 1) each."""
-        s = self.structure
-        if "distance" in j.data:
-            r, ang = j.data["distance"](p, s.index)[:, None], j.data["angle"](p, s.index)[:, None] * DEG
-            return r * np.cos(ang), r * np.sin(ang)
-        return j.data["along"](p, s.index)[:, None], j.data["left"](p, s.index)[:, None]
-
-    def _links(self, p, pos):
-        s = self.structure
-        for a, b, length, ln in s.links:
-            yield a, b, length(p, s.index), pos[a] - pos[b]
-
     def residual(self, p, u, v):
-        pos, _, _ = self.positions(p, u, v)  # with derivatives: J_v at the same v comes next
-        return np.stack([(np.einsum("ij,ij->i", d, d) - L * L) / (2 * L) for _, _, L, d in self._links(p, pos)], axis=1)
+        return kin.residual(self.structure, p, u[:, 0], v)
 
     def jacobian_v(self, p, u, v):
-        pos, dv, _ = self.positions(p, u, v)
-        rows = [np.einsum("ni,nij->nj", d / L[:, None], dv[a] - dv[b]) for a, b, L, d in self._links(p, pos)]
-        return np.stack(rows, axis=1)
+        return kin.jacobian_v(self.structure, p, u[:, 0], v)
 
     def jacobian_u(self, p, u, v):
-        pos, _, du = self.positions(p, u, v)
-        rows = [np.einsum("ni,ni->n", d / L[:, None], du[a] - du[b]) for a, b, L, d in self._links(p, pos)]
-        return np.stack(rows, axis=1)[:, :, None]
+        return kin.jacobian_u(self.structure, p, u[:, 0], v)
 
     def residual_scale(self, p):
-        s = self.structure
-        lengths = np.stack([np.abs(L(p, s.index)) for _, _, L, _ in s.links], axis=1)
-        return np.maximum(np.mean(lengths, axis=1), np.finfo(float).tiny)
+        return kin.residual_scale(self.structure, p)
 
     def initial_guess(self, p):
-        """The closed-form configuration at the first driver value, on the sides the description names.
-
-        Each revolute joint is the intersection of the circles about its two partner
-        joints, on the side ``side`` of the line from the first to the second; each
-        slider the intersection of its line with a circle, ``ahead`` or ``behind``.
-        NaN where a circle pair does not meet: the continuation then reports the
-        failure at the first configuration.
-        """
-        s = self.structure
-        n = p.shape[0]
-        u0 = np.full((n, 1), self.u[0, 0])
-        v = np.full((n, s.m), np.nan)
-        ground = self.ground_positions(p)
-        pos: dict[str, np.ndarray] = {}
-        with np.errstate(invalid="ignore", divide="ignore"):
-            for jn in s.order:
-                j = s.joints[jn]
-                if j.kind == "revolute":
-                    (a, la, _), (b, lb, _) = j.partners
-                    pos[jn] = circle_intersection(pos[a], la(p, s.index), pos[b], lb(p, s.index), j.data["sign"])
-                    v[:, j.slot:j.slot + 2] = pos[jn]
-                elif j.kind == "slider" and not j.driven:
-                    origin, e = self._slider_line(j, p, ground)
-                    (a, la, _), = j.partners
-                    t = line_circle(origin, e, pos[a], la(p, s.index), 1.0 if j.data["side"] == "ahead" else -1.0)
-                    v[:, j.slot] = t
-                    pos[jn] = origin + t[:, None] * e
-                else:
-                    filled = np.where(np.isfinite(v), v, 0.0)
-                    pos[jn] = self.positions(p, u0, filled, derivatives=False)[0][jn] if j.kind != "ground" else ground[jn]
-        return v
+        return kin.initial_guess(self.structure, p, self.u[0, 0])
 
     def solve(self, p: np.ndarray) -> Closure:
-        """The compiled continuation (default) or the protocol's numpy one (``kernel: numpy``).
+        """The continuation over the driver's range: the engine's (default) or the protocol's."""
+        return super().solve(p) if self.engine is None else self.engine.closure(p)
 
-        Both take the same steps (Newton–Raphson on h/scale, predictor eq. 8, from the
-        same closed-form start); tests hold them equal.
+    def evaluate(self, designs: np.ndarray, need_value: bool = True) -> MechanismResult:
+        """The engine (default) or the protocol's numpy path (``kernel: numpy``).
+
+        Both take the same steps (Newton–Raphson on h/scale, predictor eq. 8, from the same
+        closed-form start, the same tests); tests hold them equal. The engine's margin is not
+        passed on: the border search bisects on both paths, as the studies were pinned with.
         """
-        if self._cfg.kernel == "numpy":
-            return super().solve(p)
-        from .planar_kernel import continuation
-
-        tables = self._tables()
-        n = p.shape[0]
-        nj = len(tables["names"])
-        xy, dirs, pt = np.zeros((n, nj, 2)), np.zeros((n, nj, 2)), np.zeros((n, nj, 2))
-        crank_r, crank_phase = np.zeros(n), np.zeros(n)
-        s = self.structure
-        with np.errstate(all="ignore"):
-            ground = self.ground_positions(p)
-            for jn, i in tables["index"].items():
-                j = s.joints[jn]
-                if j.kind == "ground":
-                    xy[:, i] = ground[jn]
-                elif j.kind == "slider":
-                    xy[:, i], dirs[:, i] = self._slider_line(j, p, ground)
-                elif j.kind == "point":
-                    al, le = self._frame_offsets(j, p)
-                    pt[:, i, 0], pt[:, i, 1] = al[:, 0], le[:, 0]
-                elif j.kind == "crank":
-                    crank_r, crank_phase = j.data["length"](p, s.index), j.data["phase"](p, s.index)
-            lengths = np.stack([L(p, s.index) for _, _, L, _ in s.links], axis=1)
-            scale = np.asarray(self.residual_scale(p), dtype=float)
-            v0 = self.initial_guess(p)
-        v, jv, ju, converged, iterations = continuation(
-            tables["kind"], tables["ref_a"], tables["ref_b"], tables["slot"], tables["driven"], tables["order"],
-            tables["link_a"], tables["link_b"], xy, dirs, pt, np.ascontiguousarray(crank_r, dtype=float),
-            np.ascontiguousarray(crank_phase, dtype=float), np.ascontiguousarray(lengths), scale,
-            np.ascontiguousarray(v0), np.ascontiguousarray(self.u[:, 0]), int(self.settings.iter_max),
-            float(self.settings.nr_tol))
-        return Closure(self.u, v, jv, ju, converged, iterations)
-
-    def _tables(self) -> dict[str, Any]:
-        """The description as the integer tables of the compiled kernel."""
-        if getattr(self, "_tables_cache", None) is None:
-            from . import planar_kernel as pk
-
-            s = self.structure
-            names = list(s.joints)
-            index = {jn: i for i, jn in enumerate(names)}
-            codes = {"ground": pk.GROUND, "crank": pk.CRANK, "revolute": pk.REVOLUTE, "slider": pk.SLIDER,
-                     "point": pk.POINT}
-            ref_a, ref_b = np.zeros(len(names), np.int64), np.zeros(len(names), np.int64)
-            for jn, j in s.joints.items():
-                if j.kind == "crank":
-                    ref_a[index[jn]] = index[j.data["pivot"]]
-                elif j.kind == "point":
-                    ref_a[index[jn]], ref_b[index[jn]] = index[j.data["on"][0]], index[j.data["on"][1]]
-            self._tables_cache = {
-                "names": names, "index": index,
-                "kind": np.array([codes[s.joints[jn].kind] for jn in names], np.int64),
-                "ref_a": ref_a, "ref_b": ref_b,
-                "slot": np.array([s.joints[jn].slot for jn in names], np.int64),
-                "driven": np.array([s.joints[jn].driven for jn in names], np.bool_),
-                "order": np.array([index[jn] for jn in s.order], np.int64),
-                "link_a": np.array([index[a] for a, _, _, _ in s.links], np.int64),
-                "link_b": np.array([index[b] for _, b, _, _ in s.links], np.int64),
-            }
-        return self._tables_cache
+        if self.engine is None:
+            return super().evaluate(designs, need_value)
+        res = self.engine.evaluate(designs, need_value)
+        res.margin[:] = np.nan
+        res.fail_index[:] = -1
+        return res
 
     # -- design constraints and per-configuration checks ----------------------------------
     def constraints(self, p):
@@ -764,7 +670,7 @@ class PlanarLinkage(LoopMechanism):
         cranks = [j for j in s.joints.values() if j.kind == "crank"]
         cols += [-j.data["length"](p, s.index) for j in cranks]
         if cfg.grashof:
-            sides = np.stack(self.loop_lengths(p, cfg.grashof), axis=1)  # crank, coupler, rocker, ground
+            sides = np.stack(kin.loop_lengths(s, p, cfg.grashof), axis=1)  # crank, coupler, rocker, ground
             srt = np.sort(sides, axis=1)
             scale = np.maximum(srt[:, -1], np.finfo(float).tiny)
             cols.append((srt[:, 0] + srt[:, 3] - srt[:, 1] - srt[:, 2]) / scale)  # s + l ≤ p + q
@@ -775,49 +681,23 @@ class PlanarLinkage(LoopMechanism):
             cols.append(lengths.max(axis=1) - cfg.max_length_ratio * lengths.min(axis=1))
         return np.stack(cols, axis=1)
 
-    def loop_lengths(self, p, loop):
-        """Side lengths of the closed loop of joints (from links, cranks or ground distances)."""
-        s = self.structure
-        ground = self.ground_positions(p)
-        out = []
-        for a, b in zip(loop, loop[1:] + loop[:1]):
-            ja, jb = s.joints[a], s.joints[b]
-            length = None
-            for x, y, L, _ in s.links:
-                if {x, y} == {a, b}:
-                    length = L(p, s.index)
-            if length is None and ja.kind == "ground" and jb.kind == "ground":
-                length = np.linalg.norm(ground[a] - ground[b], axis=-1)
-            for c, o in ((ja, b), (jb, a)):
-                if length is None and c.kind == "crank" and c.data["pivot"] == o:
-                    length = c.data["length"](p, s.index)
-            if length is None:
-                raise MechanismOptionError(f"option 'grashof': {a} and {b} are not joined by a link, a crank or the "
-                                           "ground", "grashof")
-            out.append(np.abs(length))
-        return out
-
     def checks(self, p, closure: Closure):
         if self._cfg.min_transmission_deg is None:
             return []
-        mu = self.transmission_angles(p, closure)  # (n, K, J) deg
+        mu = self.transmission_angles(p, closure.v)  # (n, K, J) deg
         worst = np.min(np.minimum(mu, 180.0 - mu), axis=2)
         return [("transmission_below_min", worst >= self._cfg.min_transmission_deg)]
 
     # -- what the objectives read ---------------------------------------------------------
     def trajectories(self, p: np.ndarray, closure: Closure) -> dict[str, np.ndarray]:
         """Every joint's position over the motion: name → (n, K, 2)."""
-        n, kk, m = closure.v.shape
-        pr = np.repeat(p, kk, axis=0)
-        ur = np.tile(closure.u, (n, 1))
-        with np.errstate(invalid="ignore"):
-            pos = self.positions(pr, ur, closure.v.reshape(n * kk, m), derivatives=False)[0]
-        return {k: x.reshape(n, kk, 2) for k, x in pos.items()}
+        return kin.trajectories(self.structure, p, closure.u[:, 0], closure.v)
 
-    def transmission_angles(self, p, closure: Closure) -> np.ndarray:
-        """(n, K, J) the angle at each watched joint between its two links, in degrees (0…180)."""
+    def transmission_angles(self, p, v: np.ndarray) -> np.ndarray:
+        """(n, K, J) the angle at each watched joint between its two links, in degrees (0…180),
+        from the solved coordinates v (n, K, m)."""
         s = self.structure
-        tr = self.trajectories(p, closure)
+        tr = kin.trajectories(s, p, self.u[:, 0], v)
         watched = self._cfg.transmission or [j.name for j in s.joints.values() if j.kind == "revolute"]
         out = []
         for jn in watched:
@@ -828,21 +708,23 @@ class PlanarLinkage(LoopMechanism):
         return np.stack(out, axis=2)
 
     def objective_value(self, name, p, closure: Closure):
+        return self.path_objective(name, p, closure.v)
+
+    def path_objective(self, name: str, p: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """The objective (n,) from the solved coordinates v (n, K, m) over the whole motion."""
         cfg = self._cfg
         if name == "transmission":
-            return np.max(np.abs(90.0 - self.transmission_angles(p, closure)), axis=(1, 2))
-        tr = self.trajectories(p, closure)
+            return np.max(np.abs(90.0 - self.transmission_angles(p, v)), axis=(1, 2))
+        tr = kin.trajectories(self.structure, p, self.u[:, 0], v)
         if name == "function_error":
             a, b = cfg.output
             w = tr[b] - tr[a]
             psi = np.degrees(np.arctan2(w[..., 1], w[..., 0]))  # (n, K)
-            idx = self._target_indices()
             want = np.array([row[1] for row in cfg.targets])
-            return np.sum(wrap_deg(psi[:, idx] - want) ** 2, axis=1)
+            return np.sum(wrap_deg(psi[:, self._target_indices()] - want) ** 2, axis=1)
         path = tr[cfg.follow]
         if name == "path_error":
-            targets = np.array([row[-2:] for row in cfg.targets])
-            return path_error_free(path, targets)
+            return path_error_free(path, np.array([row[-2:] for row in cfg.targets]))
         if name == "path_error_timed":
             targets = np.array([row[1:] for row in cfg.targets])
             return np.sum(np.sum((path[:, self._target_indices()] - targets) ** 2, axis=-1), axis=1)
@@ -873,22 +755,66 @@ class PlanarLinkage(LoopMechanism):
         return animate(self, design, out, **kwargs)
 
 
-def circle_intersection(pa, ra, pb, rb, sign):
-    """The point at distance ra from pa and rb from pb, left (sign +1) or right (−1) of pa → pb: (n, 2)."""
-    w = pb - pa
-    d = np.linalg.norm(w, axis=-1)
-    e = w / d[:, None]
-    x = (d * d + ra * ra - rb * rb) / (2 * d)
-    h = np.sqrt(ra * ra - x * x)  # NaN where the circles do not meet
-    return pa + x[:, None] * e + (sign * h)[:, None] * _perp(e)
+class PlanarEngine(EngineMechanism):
+    """A linkage's loops closed by the compiled engine: planar_kernel's functions, the linkage's
+    structure in their constants c. Built by PlanarLinkage for ``kernel: compiled``."""
 
+    name = "planar"
+    parameters = ()
+    objectives = PlanarLinkage.objectives
+    det_threshold = PlanarLinkage.det_threshold
+    reasons = PlanarLinkage.reasons
+    Options = PlanarOptions
+    initial_guess, residual = staticmethod(pk.initial_guess), staticmethod(pk.residual)
+    jac_v, jac_u, residual_scale = staticmethod(pk.jac_v), staticmethod(pk.jac_u), staticmethod(pk.residual_scale)
+    checks, constraints, prepare = staticmethod(pk.checks), staticmethod(pk.constraints), staticmethod(pk.prepare)
+    quantities, values, jacobians = staticmethod(pk.quantities), staticmethod(pk.values), staticmethod(pk.jacobians)
 
-def line_circle(origin, e, centre, r, sign):
-    """t with |origin + t e − centre| = r: the root ahead (sign +1) or behind (−1) of the foot of the perpendicular."""
-    c = centre - origin
-    t0 = np.einsum("ni,ni->n", c, e)
-    q = np.einsum("ni,ni->n", c, c) - t0 * t0
-    return t0 + sign * np.sqrt(r * r - q)
+    def __init__(self, linkage: PlanarLinkage):
+        self.linkage = linkage
+        cfg = linkage.config
+        self.n_dependent = linkage.n_dependent
+        self.check_codes = ("transmission_below_min",) if cfg.min_transmission_deg is not None else ()
+        self.constraint_names = linkage.constraint_names
+        self.input_name, self.input_unit = linkage.input_name, linkage.input_unit
+        super().__init__(linkage.objective.name, linkage.settings, cfg)
+        self.prepared_size = pk.prepared_size(self.c)
+
+    @classmethod
+    def parameters_for(cls, config: PlanarOptions) -> tuple[Parameter, ...]:
+        return tuple(config.structure.parameters)
+
+    def inputs(self) -> np.ndarray:
+        return self.linkage.u[:, 0]
+
+    def input_labels(self) -> list[str]:
+        return list(self.linkage.labels)
+
+    def constants(self) -> np.ndarray:
+        return pk.constants(self.linkage.structure, self.linkage.config)
+
+    def closure(self, p: np.ndarray) -> Closure:
+        """The engine's continuation as the protocol's Closure (J_v, J_u computed in numpy at its
+        solution), for pictures and tests; designs that break a design constraint do not move."""
+        r = self.run(p, need_value=False)
+        n, kk, m = r["v"].shape
+        at = np.empty(kk, dtype=np.int64)
+        at[self.order] = np.arange(kk)  # each configuration's place in the tree order
+        upto = np.where(r["code"] == 3, at[np.maximum(r["where"], 0)], np.where(self.closed(r), kk, 0))
+        converged = at[None, :] < upto[:, None]
+        s, pr, ur, vr = self.linkage.structure, np.repeat(p, kk, axis=0), np.tile(self.u[:, 0], n), r["v"].reshape(n * kk, m)
+        with np.errstate(all="ignore"):
+            jv, ju = kin.jacobian_v(s, pr, ur, vr).reshape(n, kk, m, m), kin.jacobian_u(s, pr, ur, vr).reshape(n, kk, m, 1)
+        return Closure(self.linkage.u, r["v"], jv, ju, converged, r["iterations_at"])
+
+    def objective_values(self, designs, r, need_value):
+        """From the whole path (a polyline, the lowest part of a path): in numpy, as the reference."""
+        raw = np.full(designs.shape[0], np.nan)
+        ok = self.closed(r)
+        if need_value and ok.any():
+            with np.errstate(all="ignore"):
+                raw[ok] = self.linkage.path_objective(self.objective.name, designs[ok], r["v"][ok])
+        return raw
 
 
 def wrap_deg(a):
