@@ -9,6 +9,8 @@ engine, numpy, …) so that both see the same load, medians and the median of th
 ratios; model calls per infeasible design with the boolean check, with the margin, and with the
 engine's margin hidden (the same kernel, bisection only); and the kernel's compile time in a
 fresh interpreter with an empty cache, then in a second one that loads it from that cache.
+The ``fourbar`` case: the shipped four-bar path study (configs/fourbar-path.yaml) on the engine
+beside its numpy reference path (``mechanism.options.kernel: numpy``), the same way.
 """
 
 from __future__ import annotations
@@ -103,7 +105,30 @@ class _HiddenMargin:
         return res
 
 
+def bench_fourbar(rep, quick: bool) -> None:
+    """The planar four-bar on the engine beside the protocol's numpy path, penalised evaluations/s."""
+    from penalopt.config import load_study
+    from penalopt.study import build_study
+
+    cfg = ROOT / "configs" / "fourbar-path.yaml"
+    studies = {k: build_study(load_study(cfg, [f"mechanism.options.kernel={k}"]), file=str(cfg)) for k in ("numpy", "compiled")}
+    o = studies["compiled"].objective
+    rng = np.random.default_rng(7)
+    # around G (5 % of each range as spread, clipped to the box): feasible designs and border searches
+    near = np.clip(o.reference + 0.05 * (o.upper - o.lower) * rng.standard_normal((200, o.lower.size)), o.lower, o.upper)
+    repeats = 3 if quick else 5
+    fns = {"numpy": studies["numpy"].objective, "engine": o}
+    feasible = o(near).feasible.mean()
+    for n in (10, 200):
+        rates, ratios = interleaved_rates(fns, near[:n], repeats)
+        rep.add(SECTION, f"fourbar: penalised evaluations/s, batch of {n}: numpy path | engine",
+                f"{_rate(rates['numpy'])} | {_rate(rates['engine'])} /s",
+                note=f"engine {statistics.median(ratios):.0f}× the numpy path (median of {repeats} interleaved rounds); "
+                     f"{feasible:.0%} of the 200 feasible; configs/fourbar-path.yaml, 73 crank angles")
+
+
 def bench_engine(rep, quick: bool) -> None:
+    bench_fourbar(rep, quick)
     numpy_study, engine_study = _study("study.yaml"), _study("study-engine.yaml")
     first, second = compile_times()
     rep.add(SECTION, "engine kernel compile time (fresh cache)", f"{first['parallel'] + first['serial']:.1f} s",

@@ -31,11 +31,10 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from penalopt.config import load_study  # noqa: E402
-from penalopt.mechanisms.planar import path_error_free  # noqa: E402
+from penalopt.mechanisms.planar_pylinkage import STEPS, pylinkage_fourbar, pylinkage_path_error  # noqa: E402
 from penalopt.study import build_study, run_study  # noqa: E402
 
 CONFIG = REPO / "configs" / "fourbar-path.yaml"
-STEPS = 73  # crank angles 0, 5, …, 360 degrees, as in the study
 DEATH_VALUE = 1e6  # the death penalty's value of an infeasible design (path errors here are < 10⁴)
 
 
@@ -62,36 +61,6 @@ def run_penalopt(targets: str, budget: int, seed: int, threshold: float, death: 
 
 
 # -- pylinkage ----------------------------------------------------------------------------------
-def pylinkage_fourbar(x):
-    """The study's four-bar as pylinkage components (P a FixedDyad on the coupler A → B)."""
-    import pylinkage as pl
-
-    x0, y0, r1, th0, r2, rcx, rcy, r3, r4 = x
-    t0 = math.radians(th0)
-    dt = 2 * math.pi / (STEPS - 1)
-    o2 = pl.Ground(x0, y0, name="O2")
-    o4 = pl.Ground(x0 + r1 * math.cos(t0), y0 + r1 * math.sin(t0), name="O4")
-    # step() moves the crank before it yields: start one step back so the first pose is at θ = 0
-    crank = pl.Crank(anchor=o2, radius=r2, angular_velocity=dt, initial_angle=t0 - dt, name="A")
-    b = pl.RRRDyad(crank.output, o4, distance1=r3, distance2=r4, name="B")
-    p = pl.FixedDyad(crank.output, b, distance=math.hypot(rcx, rcy), angle=math.atan2(rcy, rcx), name="P")
-    return pl.Linkage([o2, o4, crank, b, p])
-
-
-def pylinkage_path_error(x, targets: np.ndarray) -> float:
-    """pylinkage's way: simulate one linkage; inf where it cannot be built at some angle."""
-    import pylinkage as pl
-
-    try:
-        linkage = pylinkage_fourbar(x)
-        path = np.array([pos[-1] for pos in linkage.step(iterations=STEPS)], dtype=float)
-    except (pl.UnbuildableError, ValueError, ZeroDivisionError):
-        return math.inf
-    if not np.isfinite(path).all():
-        return math.inf
-    return float(path_error_free(path[None], targets)[0])
-
-
 def run_pylinkage(targets: np.ndarray, lower, upper, budget: int, seed: int, threshold: float,
                   particles: int = 100) -> dict:
     import pylinkage as pl

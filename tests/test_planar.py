@@ -176,6 +176,38 @@ def test_engine_and_numpy_paths_agree_on_random_designs(cfg):
     np.testing.assert_allclose(ca.jv, cb.jv, atol=1e-9)
 
 
+def test_a_study_compiles_its_linkage_once(monkeypatch):
+    """The study file's check and the mechanism built from it share one compilation of the description."""
+    from penalopt.mechanisms import planar
+
+    planar._STRUCTURES.clear()
+    calls = []
+    real = planar.compile_linkage
+    monkeypatch.setattr(planar, "compile_linkage", lambda cfg: calls.append(1) or real(cfg))
+    study = build_study(load_study(CONFIGS / "fourbar-path.yaml"), file=str(CONFIGS / "fourbar-path.yaml"))
+    assert study.mechanism.evaluate(study.objective.reference[None]).feasible[0]
+    assert len(calls) == 1
+    assert study.mechanism.config.structure is study.mechanism.structure
+
+
+def test_kinematics_read_the_coordinates_they_are_given():
+    """Pure functions of (structure, p, u, v), no cache by identity: coordinates changed in place
+    give the positions (the coupler point too, which is not a view of v) of the new values."""
+    from penalopt.mechanisms import planar_kinematics as kin
+
+    mech = make(kernel="numpy")
+    p = design(mech, **CRANK_ROCKER)
+    v = mech.initial_guess(p)
+    u = mech.u[:1, 0]
+    before = kin.positions(mech.structure, p, u, v)[0]["P"].copy()
+    kin.jacobian_v(mech.structure, p, u, v)
+    v += 0.1  # the same array, other values
+    after = kin.positions(mech.structure, p, u, v)[0]["P"]
+    np.testing.assert_array_equal(after, kin.positions(mech.structure, p, u, v.copy())[0]["P"])
+    assert np.abs(after - before).max() > 1e-3  # a real change: B moved, and P with it
+    np.testing.assert_array_equal(mech.jacobian_v(p, mech.u[:1], v), mech.jacobian_v(p, mech.u[:1], v.copy()))
+
+
 def test_jacobians_match_finite_differences_with_points_and_sliders():
     mech = make(options=slider_crank_options(), objective="transmission")
     strider = build_study(load_study(CONFIGS / "strider.yaml"), file=str(CONFIGS / "strider.yaml")).mechanism
@@ -419,14 +451,10 @@ def test_the_benchmark_simulates_the_same_path_in_pylinkage():
     """benchmarks/linkage.py compares like with like: pylinkage's simulation of the study's four-bar
     gives the path error penalopt computes (both branches agree at G's side)."""
     pytest.importorskip("pylinkage", reason="pylinkage (extra 'benchmark') is not installed: comparison not checked")
-    import sys
+    from penalopt.mechanisms.planar_pylinkage import pylinkage_path_error
 
-    from conftest import REPO
-
-    sys.path.insert(0, str(REPO))
-    from benchmarks.linkage import penalopt_study, pylinkage_path_error
-
-    study = penalopt_study("targets/line6.csv", 100, 0, death=False)
+    cfg = CONFIGS / "fourbar-path.yaml"
+    study = build_study(load_study(cfg, ["mechanism.options.targets=targets/line6.csv"]), file=str(cfg))
     targets = np.array([r[-2:] for r in study.mechanism.resolved_options()["targets"]])
     rng = np.random.default_rng(0)
     g = study.objective.reference
