@@ -757,9 +757,9 @@ class PlanarLinkage(LoopMechanism):
 
 class PlanarEngine(EngineMechanism):
     """A linkage's loops closed by the compiled engine: planar_kernel's functions, the linkage's
-    structure in their constants c. Built by PlanarLinkage for ``kernel: compiled``."""
+    structure in their constants c. Built by PlanarLinkage for ``kernel: compiled``; it has no
+    name of its own, so that the registry's "planar" is PlanarLinkage alone."""
 
-    name = "planar"
     parameters = ()
     objectives = PlanarLinkage.objectives
     det_threshold = PlanarLinkage.det_threshold
