@@ -148,19 +148,64 @@ def test_jansen_foot_path_matches_an_independent_circle_intersection():
     assert -93 < foot[:, 1].min() < -90
 
 
-def test_compiled_and_numpy_continuations_agree_on_random_designs():
-    for cfg in ("fourbar-path.yaml", "strider.yaml"):
-        out = {}
-        for kernel in ("compiled", "numpy"):
-            study = build_study(load_study(CONFIGS / cfg, [f"mechanism.options.kernel={kernel}"]), file=str(CONFIGS / cfg))
-            rng = np.random.default_rng(3)
-            x = study.objective.reference * (1 + rng.normal(0, 0.3, (40, len(study.names))))
-            out[kernel] = study.mechanism.solve(x)
-        a, b = out["compiled"], out["numpy"]
-        assert (a.converged == b.converged).all() and a.converged.any() and not a.converged.all()
-        ok = a.converged
-        np.testing.assert_allclose(a.v[ok], b.v[ok], atol=1e-9)
-        np.testing.assert_allclose(a.jv[ok], b.jv[ok], atol=1e-9)
+@pytest.mark.parametrize("cfg", ["fourbar-path.yaml", "fourbar-pyslvs.yaml", "fourbar-timed.yaml", "jansen.yaml",
+                                 "strider.yaml"])
+def test_engine_and_numpy_paths_agree_on_random_designs(cfg):
+    """kernel: compiled (the engine, planar_kernel's functions) against kernel: numpy (the protocol's
+    own continuation, planar_kinematics): the same verdicts, reasons and Newton updates on every
+    design, and the same values, conditioning and coordinates."""
+    out = {}
+    for kernel in ("compiled", "numpy"):
+        study = build_study(load_study(CONFIGS / cfg, [f"mechanism.options.kernel={kernel}"]), file=str(CONFIGS / cfg))
+        rng = np.random.default_rng(3)
+        x = study.objective.reference * (1 + rng.normal(0, 0.3, (40, len(study.names))))
+        x = np.vstack([study.objective.reference, x])
+        out[kernel] = study.mechanism.evaluate(x), study.mechanism.solve(x[:1])
+    (a, ca), (b, cb) = out["compiled"], out["numpy"]
+    assert a.feasible.any() and not a.feasible.all()  # both kinds of design are compared
+    np.testing.assert_array_equal(a.feasible, b.feasible)
+    np.testing.assert_array_equal(a.reason, b.reason)
+    np.testing.assert_array_equal(a.nr_iterations, b.nr_iterations)
+    # both stop Newton at |h|/scale ≤ 1e-10 after the same steps, which differ in rounding only
+    # (h/scale per row against h, the determinant by our LU against numpy's): 1e-15 of the
+    # lengths, amplified by J_v⁻¹ near the border; 1e-9 leaves room for that
+    np.testing.assert_allclose(a.raw_value, b.raw_value, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(a.conditioning, b.conditioning, rtol=1e-9, atol=1e-12)
+    assert ca.converged.all() and cb.converged.all()  # G: the whole motion
+    np.testing.assert_allclose(ca.v, cb.v, atol=1e-9)
+    np.testing.assert_allclose(ca.jv, cb.jv, atol=1e-9)
+
+
+def test_a_study_compiles_its_linkage_once(monkeypatch):
+    """The study file's check and the mechanism built from it share one compilation of the description."""
+    from penalopt.mechanisms import planar
+
+    planar._STRUCTURES.clear()
+    calls = []
+    real = planar.compile_linkage
+    monkeypatch.setattr(planar, "compile_linkage", lambda cfg: calls.append(1) or real(cfg))
+    study = build_study(load_study(CONFIGS / "fourbar-path.yaml"), file=str(CONFIGS / "fourbar-path.yaml"))
+    assert study.mechanism.evaluate(study.objective.reference[None]).feasible[0]
+    assert len(calls) == 1
+    assert study.mechanism.config.structure is study.mechanism.structure
+
+
+def test_kinematics_read_the_coordinates_they_are_given():
+    """Pure functions of (structure, p, u, v), no cache by identity: coordinates changed in place
+    give the positions (the coupler point too, which is not a view of v) of the new values."""
+    from penalopt.mechanisms import planar_kinematics as kin
+
+    mech = make(kernel="numpy")
+    p = design(mech, **CRANK_ROCKER)
+    v = mech.initial_guess(p)
+    u = mech.u[:1, 0]
+    before = kin.positions(mech.structure, p, u, v)[0]["P"].copy()
+    kin.jacobian_v(mech.structure, p, u, v)
+    v += 0.1  # the same array, other values
+    after = kin.positions(mech.structure, p, u, v)[0]["P"]
+    np.testing.assert_array_equal(after, kin.positions(mech.structure, p, u, v.copy())[0]["P"])
+    assert np.abs(after - before).max() > 1e-3  # a real change: B moved, and P with it
+    np.testing.assert_array_equal(mech.jacobian_v(p, mech.u[:1], v), mech.jacobian_v(p, mech.u[:1], v.copy()))
 
 
 def test_jacobians_match_finite_differences_with_points_and_sliders():
@@ -406,14 +451,10 @@ def test_the_benchmark_simulates_the_same_path_in_pylinkage():
     """benchmarks/linkage.py compares like with like: pylinkage's simulation of the study's four-bar
     gives the path error penalopt computes (both branches agree at G's side)."""
     pytest.importorskip("pylinkage", reason="pylinkage (extra 'benchmark') is not installed: comparison not checked")
-    import sys
+    from penalopt.mechanisms.planar_pylinkage import pylinkage_path_error
 
-    from conftest import REPO
-
-    sys.path.insert(0, str(REPO))
-    from benchmarks.linkage import penalopt_study, pylinkage_path_error
-
-    study = penalopt_study("targets/line6.csv", 100, 0, death=False)
+    cfg = CONFIGS / "fourbar-path.yaml"
+    study = build_study(load_study(cfg, ["mechanism.options.targets=targets/line6.csv"]), file=str(cfg))
     targets = np.array([r[-2:] for r in study.mechanism.resolved_options()["targets"]])
     rng = np.random.default_rng(0)
     g = study.objective.reference

@@ -23,7 +23,6 @@ from penalopt.engine.linalg import JIT, PARTITIONED, conditioning, inverse_condi
 
 # the engine's option slots in the settings array S (float64, built by EngineMechanism)
 S_ITER_MAX, S_TOL, S_MODE, S_EPS, S_NEED_VALUE = 0, 1, 2, 3, 4
-S_N_DESIGN = 5  # how many numbers design_constants(p, c, out) appends to c for one design
 # the dexterity indices (engine/workspace.py): on or off, the region (0 required: every
 # configuration must close; 1 candidate: a failing configuration and its subtree are only outside
 # the region), the 1/κ threshold of workspace_fraction, the objective slots that receive the GDI,
@@ -31,8 +30,9 @@ S_N_DESIGN = 5  # how many numbers design_constants(p, c, out) appends to c for 
 # length (−1: none) and its power, the least 1/κ a configuration needs (the dexterity test, a
 # part of conditioning: 1/κ ≥ ε), then one column weight per input coordinate and, per input
 # coordinate, whether the parameter's power multiplies its weight (the angular columns)
-S_INDEX, S_REGION, S_THRESHOLD, S_SLOT_GDI, S_SLOT_WORST, S_SLOT_FRACTION = 6, 7, 8, 9, 10, 11
-S_L_PARAM, S_L_POWER, S_IK_EPS, S_WEIGHTS = 12, 13, 14, 15
+S_INDEX, S_REGION, S_THRESHOLD, S_SLOT_GDI, S_SLOT_WORST, S_SLOT_FRACTION = 5, 6, 7, 8, 9, 10
+S_L_PARAM, S_L_POWER, S_IK_EPS, S_WEIGHTS = 11, 12, 13, 14
+S_PREPARED = -1  # the last slot: the length of prepare's numbers (0: none)
 # failure codes per design; a check j fails with CHECK + j
 OK, NON_FINITE, CONSTRAINT, NR, CONDITIONING, DEXTERITY, CHECK = 0, 1, 2, 3, 4, 5, 6
 # reducers of the per-configuration quantities
@@ -85,6 +85,11 @@ def _nothing(p, c, out):  # pragma: no cover - compiled
 
 
 @njit(**JIT)
+def _no_jacobians(p, u, v, c, h, jv, ju):  # pragma: no cover - compiled
+    pass
+
+
+@njit(**JIT)
 def _no_checks(p, u, v, jv, ju, c, out):  # pragma: no cover - compiled
     pass
 
@@ -108,23 +113,30 @@ jac_u = user_jac_u if user_jac_u is not None else _fd_jac_u  # noqa: F821
 residual_scale = user_residual_scale if user_residual_scale is not None else _unit_scale  # noqa: F821
 checks = user_checks if user_checks is not None else _no_checks  # noqa: F821
 constraints = user_constraints if user_constraints is not None else _nothing  # noqa: F821
-design_constants = user_design_constants if user_design_constants is not None else _nothing  # noqa: F821
 OWN_CONDITIONING = user_conditioning_measure is not None  # noqa: F821
 conditioning_measure = user_conditioning_measure if OWN_CONDITIONING else _no_conditioning_measure  # noqa: F821
 OWN_KINEMATIC_JACOBIAN = user_kinematic_jacobian is not None  # noqa: F821
 kinematic_jacobian = user_kinematic_jacobian if OWN_KINEMATIC_JACOBIAN else _no_kinematic_jacobian  # noqa: F821
+prepare = user_prepare if user_prepare is not None else _nothing  # noqa: F821
+jacobians = user_jacobians if user_jacobians is not None else _no_jacobians  # noqa: F821
+TOGETHER = user_jacobians is not None  # noqa: F821
 
 
 @njit(**JIT)
-def newton(p, u, v, c, scale, iter_max, tol, h, jv, step, w, r):  # pragma: no cover - compiled
+def newton(p, u, v, c, scale, iter_max, tol, h, jv, step, w, r, jv_at, ju_at):  # pragma: no cover - compiled
     """Newton–Raphson in place on v (eq. 11) on the scaled residual: (converged, updates).
 
     Converged: max |h / scale| ≤ tol after fewer than iter_max updates (iter < iter_M). A step
-    that cannot be taken (J_v singular or not finite) stops it there, not converged."""
+    that cannot be taken (J_v singular or not finite) stops it there, not converged. With
+    ``jacobians`` (TOGETHER), h, J_v and J_u come from one call, and jv_at, ju_at hold them at
+    the returned v."""
     m = v.size
     it = 0
     while True:
-        residual(p, u, v, c, h)
+        if TOGETHER:
+            jacobians(p, u, v, c, h, jv_at, ju_at)
+        else:
+            residual(p, u, v, c, h)
         res = 0.0
         for q in range(m):
             h[q] /= scale[q]
@@ -137,7 +149,10 @@ def newton(p, u, v, c, scale, iter_max, tol, h, jv, step, w, r):  # pragma: no c
             return it < iter_max, it
         if it >= iter_max:
             return False, it
-        jac_v(p, u, v, c, jv)
+        if TOGETHER:
+            jv[:, :] = jv_at
+        else:
+            jac_v(p, u, v, c, jv)
         for a in range(m):
             for b in range(m):
                 jv[a, b] /= scale[a]
@@ -160,12 +175,13 @@ def design(d, P, C0, U, parent, order, dscale, S, reducers, n_checks, n_constrai
         if not math.isfinite(p[j]):
             code[d] = NON_FINITE
             return
-    # the constants the functions read: the mechanism's, then what it derives from this design
-    # once (design_constants), instead of at every call
-    C = np.empty(C0.size + int(S[S_N_DESIGN]))
-    C[:C0.size] = C0
-    if S[S_N_DESIGN] > 0:
-        design_constants(p, C0, C[C0.size:])
+    n_prepared = int(S[S_PREPARED])
+    if n_prepared > 0:  # the design's own numbers, computed once, after the constants (``prepare``)
+        C = np.empty(C0.size + n_prepared)
+        C[:C0.size] = C0
+        prepare(p, C0, C[C0.size:])
+    else:
+        C = C0
     if n_constraints > 0:
         g = np.empty(n_constraints)
         constraints(p, C, g)
@@ -236,7 +252,7 @@ def design(d, P, C0, U, parent, order, dscale, S, reducers, n_checks, n_constrai
                 for t in range(k):
                     dv += b_all[a, s, t] * (u[t] - U[a, t])
                 v[s] = v_all[a, s] + (dv if math.isfinite(dv) else 0.0)
-        ok, it = newton(p, u, v, C, scale, iter_max, tol, h, jvs, step, w, r)
+        ok, it = newton(p, u, v, C, scale, iter_max, tol, h, jvs, step, w, r, jv, ju)
         for s in range(m):
             V[d, i, s] = v[s]
             v_all[i, s] = v[s]
@@ -250,8 +266,9 @@ def design(d, P, C0, U, parent, order, dscale, S, reducers, n_checks, n_constrai
                 first, fcode = pos, NR
             closed = False
             break
-        jac_v(p, u, v, C, jv)
-        jac_u(p, u, v, C, ju)
+        if not TOGETHER:  # else newton's last call gave them at v
+            jac_v(p, u, v, C, jv)
+            jac_u(p, u, v, C, ju)
         if OWN_CONDITIONING and mode == PARTITIONED:  # the mechanism's own normalised measure, no sign rule
             measure, det = conditioning_measure(p, u, v, jv, ju, C), np.nan
         else:

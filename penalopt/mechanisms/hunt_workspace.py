@@ -61,10 +61,10 @@ class HuntWorkspace(WorkspaceMechanism):
     def pose_scales(self):
         return np.ones(6)
 
-    n_design_constants = 6 * LEG  # each leg's fixed geometry, derived once per design
+    prepared_size = 6 * LEG  # each leg's fixed geometry, derived once per design
 
     @staticmethod
-    def design_constants(p, c, out):
+    def prepare(p, c, out):
         for i in range(6):
             _leg(p, i, out[i * LEG:(i + 1) * LEG])
 
