@@ -58,7 +58,7 @@ def run(
     progress_every: EveryOpt = 1.0,
 ) -> None:
     """Run a study: optimise the penalised objective and write the results folder."""
-    from penalopt.results import check_writable
+    from penalopt.atomic import check_writable
     from penalopt.study import check_reference, load_run, resume_study, run_study
 
     result = None
@@ -104,7 +104,7 @@ def _run_display(study, quiet: bool, progress: "ProgressMode", every_s: float):
 
 def _print_json(folder: Path) -> None:
     """summary.json as written, on one line: what scripts read."""
-    from penalopt.results import read_summary
+    from penalopt.runfolder import read_summary
 
     typer.echo(json.dumps(read_summary(folder), ensure_ascii=False))
 
@@ -140,7 +140,7 @@ def validate(study: StudyArg, set_: SetOpt = None) -> None:
     """Check a study file without running it (schema, bounds, and that G assembles)."""
     try:
         s = _load(study, set_)
-        from penalopt.results import check_writable
+        from penalopt.atomic import check_writable
         from penalopt.study import check_reference
 
         f_g = check_reference(s)
@@ -211,7 +211,7 @@ def init(
     """Write a complete, commented study file for a mechanism: every field with its default and meaning."""
     from penalopt.config import FILL
     from penalopt.errors import OutputError
-    from penalopt.results import check_writable, write_output_file
+    from penalopt.atomic import check_writable, write_output_file
     from penalopt.scaffold import default_objective, resolve_mechanism_class, study_name, study_template
 
     to_stdout = out is not None and str(out) == "-"

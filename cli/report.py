@@ -53,8 +53,12 @@ class XAxis(str, Enum):
 
 
 def register(app: typer.Typer, fail: Callable[[str], None]) -> None:
-    """Add ``compare`` and ``plot`` to the penalopt app; user errors go through ``fail``."""
+    """Add ``compare``, ``plot``, ``show`` and ``report`` to the penalopt app; user errors go through ``fail``."""
+    for add in (_register_compare, _register_plot, _register_show, _register_report):
+        add(app, fail)
 
+
+def _register_compare(app: typer.Typer, fail: Callable[[str], None]) -> None:
     @app.command()
     def compare(
         result_dirs: ResultDirs,
@@ -63,15 +67,17 @@ def register(app: typer.Typer, fail: Callable[[str], None]) -> None:
         layout: Annotated[TableLayout, typer.Option("--layout", help="markdown only: runs as columns (like Table III) or as rows; auto picks by count")] = TableLayout.auto,
         out: Annotated[Optional[Path], typer.Option("--out", help="write to this file (atomically) instead of stdout")] = None,
         target: Annotated[Optional[float], typer.Option("--target", help="an objective value: per run, whether a feasible design reached it and when; per group, the success rate")] = None,
+        reference_front: Annotated[Optional[Path], typer.Option("--reference-front", help="multi-objective runs: the front.csv (or a run folder holding one) that IGD and IGD+ measure each run's front to; default: the non-dominated union of the compared runs' fronts")] = None,
     ) -> None:
-        """Compare finished runs: best value, best design, evaluations, time (Table III-like)."""
+        """Compare finished runs: best value, best design, evaluations, time (Table III-like); fronts by hypervolume, IGD and IGD+."""
         from penalopt import compare as cmp
-        from penalopt.results import check_writable, write_output_file
+        from penalopt.atomic import check_writable, write_output_file
 
         try:
             if out is not None:
                 _check_out_file(out, check_writable)
-            comparison = cmp.compare(result_dirs, paper=paper.value if paper else None, target=target)
+            comparison = cmp.compare(result_dirs, paper=paper.value if paper else None, target=target,
+                                     reference_front=reference_front)
             text = cmp.render(comparison, fmt.value, layout.value)
             if out is not None:
                 write_output_file(out, text)
@@ -83,6 +89,8 @@ def register(app: typer.Typer, fail: Callable[[str], None]) -> None:
         else:
             typer.echo(f"written: {out}", err=True)
 
+
+def _register_plot(app: typer.Typer, fail: Callable[[str], None]) -> None:
     @app.command()
     def plot(
         result_dirs: ResultDirs,
@@ -110,6 +118,7 @@ def register(app: typer.Typer, fail: Callable[[str], None]) -> None:
             typer.echo(str(path))
 
 
+def _register_show(app: typer.Typer, fail: Callable[[str], None]) -> None:
     @app.command()
     def show(
         result_dirs: ResultDirs,
@@ -118,10 +127,10 @@ def register(app: typer.Typer, fail: Callable[[str], None]) -> None:
         """Summarise finished runs on the terminal: status, best design with units, G and f(G), outcomes, times."""
         from rich.console import Console
 
-        from penalopt.report import read_runs, runs_table
+        from penalopt.report import run_reports, runs_table
 
         try:
-            runs = read_runs(result_dirs)
+            runs = run_reports(result_dirs)
         except PenaloptError as exc:
             fail(str(exc))
             return
@@ -141,6 +150,8 @@ def register(app: typer.Typer, fail: Callable[[str], None]) -> None:
             for table in r.tables:
                 console.print(_rich_table(table))
 
+
+def _register_report(app: typer.Typer, fail: Callable[[str], None]) -> None:
     @app.command()
     def report(
         result_dirs: ResultDirs,
@@ -149,7 +160,7 @@ def register(app: typer.Typer, fail: Callable[[str], None]) -> None:
     ) -> None:
         """Write one self-contained HTML page of finished runs: tables, convergence, design and slice figures."""
         from penalopt.report import html_report
-        from penalopt.results import check_writable, write_output_file
+        from penalopt.atomic import check_writable, write_output_file
 
         notes: list[str] = []
         try:

@@ -51,62 +51,19 @@ from typing import Any, Iterable, Literal, Sequence
 import numpy as np
 import pandas as pd
 
-from .errors import ConfigError, OutputError
+from . import front_compare as fronts
+from .atomic import jsonable
+from .errors import ConfigError
 from .formatting import fmt_number
-from .results import find_run_folders, jsonable, load_summary
+from .front_compare import FRONT_COLUMNS, ReferenceFront
+from .paper import PAPER, paper_table
+from .runfolder import Run, as_number, parameter_names, read_evaluation_columns, read_runs, strategy_label
 
 Format = Literal["markdown", "csv", "json"]
 Layout = Literal["auto", "runs-as-columns", "runs-as-rows"]
 FORMATS = ("markdown", "csv", "json")
 LAYOUTS = ("auto", "runs-as-columns", "runs-as-rows")
 AUTO_COLUMNS = 8  # "auto": runs as columns up to this many columns (runs + paper references)
-
-# -- the paper's published figures ------------------------------------------------------
-#
-# Values are in penalopt's units (those the mechanisms declare). One conversion:
-# the paper lists LC in µm (Table III) or mm (Table II) while our LC is an inverse
-# length in 1/mm (docs/hunt.md); the paper's "6.1" corresponds to 6.1e-3 1/mm.
-# The ejector's Table I gives one evaluation count per objective ("the optimal
-# values are found with respectively 1108 and 390 evaluations", section 4): it is
-# recorded as the total count, n_evaluations.
-PAPER: dict[str, dict[str, Any]] = {
-    # Table I. "optimization results of the planar ejector" (Nelder–Mead simplex from
-    # x = −2, z = 12, l = 12 cm), section 4.
-    "table1": {
-        "title": "Table I, optimization results of the planar ejector",
-        "mechanism": "ejector",
-        "columns": [
-            {"label": "paper: min. max. torque", "objective": "max_torque", "sense": "min",
-             "optimizer": "simplex", "value": 0.168,
-             "design": {"x": -1.46, "z": 7.04, "l": 9.57}, "n_evaluations": 1108},
-            {"label": "paper: max. final velocity", "objective": "final_velocity", "sense": "max",
-             "optimizer": "simplex", "value": 5.03,
-             "design": {"x": -3.08, "z": 6.58, "l": 8.21}, "n_evaluations": 390},
-        ],
-    },
-    # Table III. "Comparison between optimization methods" (Hunt platform, average
-    # isotropy = GDI, eq. 26), section 5.2. f(G) = 26.45 % is the "Initial (G)"
-    # column of Table II; the generations of the best GA and ES individuals (407th
-    # and 306th) are from the text of section 5.2.
-    "table3": {
-        "title": "Table III, comparison between optimization methods (Hunt platform)",
-        "mechanism": "hunt",
-        "reference_value": 26.45,
-        "columns": [
-            {"label": "paper: Simplex", "objective": "gdi", "sense": "max", "optimizer": "simplex", "value": 58.12,
-             "design": {"zc": 263.6, "LI": 220.4, "LS": 300.0, "RB": 50.0, "RP": 163.5, "H": 10.0,
-                        "alpha": 0.0, "beta": 8.0, "psi": 5.0, "LC": 6.1e-3}},
-            {"label": "paper: Genetic", "objective": "gdi", "sense": "max", "optimizer": "genetic algorithm",
-             "value": 58.07, "iteration_of_best": 407,
-             "design": {"zc": 266.1, "LI": 220.2, "LS": 299.4, "RB": 52.1, "RP": 166.4, "H": 10.3,
-                        "alpha": 0.1, "beta": 8.4, "psi": 5.1, "LC": 6.0e-3}},
-            {"label": "paper: Evolutionary", "objective": "gdi", "sense": "max", "optimizer": "evolution strategy",
-             "value": 58.12, "iteration_of_best": 306,
-             "design": {"zc": 263.2, "LI": 219.4, "LS": 300.0, "RB": 50.4, "RP": 162.2, "H": 10.0,
-                        "alpha": 0.0, "beta": 7.4, "psi": 5.0, "LC": 6.2e-3}},
-        ],
-    },
-}
 
 # The fixed (non-parameter) fields of a run record, in csv column order.
 RUN_COLUMNS = [
@@ -144,43 +101,7 @@ INT_COLUMNS = ("seed", "evaluations_to_best", "n_evaluations", "iteration_of_bes
                "model_calls", "evaluations_to_target")
 
 
-# -- reading run folders ---------------------------------------------------------------
-def run_labels(folders: Sequence[Path]) -> list[str]:
-    """Shortest unique labels: the folder names, with parent folders added where two clash."""
-    parts = [Path(f).resolve().parts for f in folders]
-    depth = [1] * len(parts)
-    while True:
-        labels = ["/".join(p[-d:]) for p, d in zip(parts, depth)]
-        clash = {lab for lab in labels if labels.count(lab) > 1}
-        grow = [i for i, lab in enumerate(labels) if lab in clash and depth[i] < len(parts[i])]
-        if not grow:
-            return labels
-        for i in grow:
-            depth[i] += 1
-
-
-def as_number(x: Any) -> float:
-    """A JSON number (or null) as a float, NaN for anything missing."""
-    if x is None or isinstance(x, bool):
-        return math.nan
-    try:
-        return float(x)
-    except (TypeError, ValueError):
-        return math.nan
-
-
-def parameter_names(summary: dict[str, Any]) -> list[str]:
-    """The run's parameter names in the mechanism's order."""
-    ref = (summary.get("reference") or {}).get("design")
-    if isinstance(ref, dict) and ref:
-        return list(ref)
-    best = (summary.get("best") or {}).get("design")
-    if isinstance(best, dict) and best:
-        return list(best)
-    units = summary.get("units") or {}
-    return [k for k in units if k != summary["objective"]["name"]]
-
-
+# -- runs ------------------------------------------------------------------------------------
 def settings_variant(summary: dict[str, Any]) -> str:
     """A short fingerprint of the run's settings apart from the seed, the output and the workers:
     runs that differ only by seed share it, and only such runs are grouped as repeats."""
@@ -191,17 +112,6 @@ def settings_variant(summary: dict[str, Any]) -> str:
         settings.pop(key, None)
     text = json.dumps(settings, sort_keys=True, default=str)
     return hashlib.sha256(text.encode("utf-8")).hexdigest()[:8]
-
-
-def strategy_label(summary: dict[str, Any]) -> str:
-    """penalty.strategy as a short label: border (discontinuous), death, static, deb; "+ moving G"."""
-    penalty = (summary.get("settings") or {}).get("penalty") or {}
-    label = penalty.get("strategy") or "border"
-    if label == "border" and penalty.get("extension") == "discontinuous":
-        label = "border (discontinuous)"
-    if penalty.get("reference_update", "fixed") != "fixed":
-        label += " + moving G"
-    return label
 
 
 # -- runs of a sweep -------------------------------------------------------------------------
@@ -240,17 +150,17 @@ def axis_values(points: dict[str, dict[str, Any]]) -> dict[str, dict[str, str]]:
     return out
 
 
-def sweep_points(folders: Sequence[Path]) -> tuple[list[Path], list[tuple[str, dict[str, str]] | None]]:
-    """The folders, a sweep's runs together in the order of its index (where its first run was),
-    and per folder (sweep name, its swept values) where the folder beside it holds the index of
+def sweep_points(runs: Sequence[Run]) -> tuple[list[Run], list[tuple[str, dict[str, str]] | None]]:
+    """The runs, a sweep's runs together in the order of its index (where its first run was),
+    and per run (sweep name, its swept values) where the folder beside it holds the index of
     a sweep that lists it, else None."""
     from .sweep import read_index_axes
 
     by_sweep: dict[Path, dict[str, dict[str, str]] | None] = {}
     first: dict[Path, int] = {}
     found, order = [], []
-    for i, folder in enumerate(folders):
-        where = Path(folder).resolve()
+    for i, run in enumerate(runs):
+        where = Path(run.folder).resolve()
         if where.parent not in by_sweep:
             points = read_index_axes(where.parent)
             by_sweep[where.parent] = axis_values(points) if points else None
@@ -261,8 +171,8 @@ def sweep_points(folders: Sequence[Path]) -> tuple[list[Path], list[tuple[str, d
         else:
             found.append(None)
             order.append((i, 0))
-    ranks = sorted(range(len(folders)), key=order.__getitem__)
-    return [folders[i] for i in ranks], [found[i] for i in ranks]
+    ranks = sorted(range(len(runs)), key=order.__getitem__)
+    return [runs[i] for i in ranks], [found[i] for i in ranks]
 
 
 def axes_label(values: dict[str, str]) -> str:
@@ -272,13 +182,7 @@ def axes_label(values: dict[str, str]) -> str:
 
 def target_record(folder: Path, sense: str, target: float) -> dict[str, Any]:
     """Whether a feasible design reached ``target`` and after how many evaluations; the best feasible value."""
-    from .results import EVALUATIONS
-
-    path = Path(folder) / EVALUATIONS
-    try:
-        df = pd.read_csv(path, usecols=["value", "feasible"])
-    except (OSError, ValueError) as exc:
-        raise OutputError(f"{path}: cannot read the journal ({exc})") from None
+    df = read_evaluation_columns(folder, ["value", "feasible"])
     feasible = df["feasible"].astype(str).str.lower() == "true"
     values = pd.to_numeric(df["value"], errors="coerce").where(feasible)
     hit = (values <= target) if sense == "min" else (values >= target)
@@ -331,9 +235,7 @@ def paper_records(table: str) -> list[dict[str, Any]]:
     """The records of one of the paper's tables (``PAPER``), in the run record layout."""
     from .mechanisms import MECHANISMS
 
-    if table not in PAPER:
-        raise ConfigError(f"unknown paper table {table!r}; allowed: {', '.join(PAPER)}", field="--paper")
-    spec = PAPER[table]
+    spec = paper_table(table)
     mech = MECHANISMS[spec["mechanism"]]
     units = {p.name: p.unit for p in mech.parameters}
     out = []
@@ -379,34 +281,28 @@ class Comparison:
 
     target: float | None = None
     axes: list[str] | None = None  # with runs of a sweep: the swept quantities (axis.<name> columns), seed aside
+    reference_front: ReferenceFront | None = None  # with multi-objective runs: what IGD and IGD+ measure to
+    front_notes: list[str] = field(default_factory=list)
 
     def records(self, *, include_paper: bool = True) -> pd.DataFrame:
         """Runs then paper references, every column present (csv/json order)."""
         frames = [self.runs] + ([self.paper] if include_paper and not self.paper.empty else [])
         df = pd.concat(frames, ignore_index=True) if len(frames) > 1 else self.runs.copy()
-        df = df.reindex(columns=_columns(self.parameters, self.target, self.axes))
+        df = df.reindex(columns=_columns(self.parameters, self.target, self.axes, self.reference_front is not None))
         for name in (c for c in INT_COLUMNS if c in df):
             # counts stay integers in the csv even where some are missing (nullable Int64)
             df[name] = pd.to_numeric(df[name], errors="coerce").round().astype("Int64")
         return df
 
 
-def _columns(params: list[str], target: float | None, axes: list[str] | None) -> list[str]:
+def _columns(params: list[str], target: float | None, axes: list[str] | None, fronts: bool = False) -> list[str]:
     return (RUN_COLUMNS + (SWEEP_COLUMNS + [f"axis.{a}" for a in axes] if axes is not None else [])
-            + (TARGET_COLUMNS if target is not None else [])
+            + (TARGET_COLUMNS if target is not None else []) + (FRONT_COLUMNS if fronts else [])
             + [f"best.{n}" for n in params] + [f"unit.{n}" for n in params])
 
 
-def compare(paths: Iterable[str | Path], *, paper: str | None = None, target: float | None = None) -> Comparison:
-    """Read the run folders named by ``paths`` (see find_run_folders) into a Comparison.
-
-    With ``target`` (an objective value, in its unit) each run also says whether a
-    feasible design reached it and after how many evaluations (from its journal).
-    """
-    folders, points = sweep_points(find_run_folders(paths))
-    summaries = [load_summary(f) for f in folders]
-    labels = run_labels(folders)
-    records = [run_record(f, s, lab) for f, s, lab in zip(folders, summaries, labels)]
+def _add_sweep_axes(records: list[dict[str, Any]], points: list) -> list[str] | None:
+    """Each sweep run's swept values into its record; the swept quantities of all (None without a sweep)."""
     axes: list[str] | None = None
     for rec, point in zip(records, points):
         if point is not None:
@@ -414,40 +310,62 @@ def compare(paths: Iterable[str | Path], *, paper: str | None = None, target: fl
             swept = {k: v for k, v in values.items() if k != "seed"}  # the seed has its own column
             rec.update({"sweep": sweep, "axes": axes_label(values), **{f"axis.{k}": v for k, v in swept.items()}})
             axes = list(dict.fromkeys((axes or []) + list(swept)))
+    return axes
+
+
+def _add_target(records: list[dict[str, Any]], runs: list[Run], target: float) -> None:
+    senses = {r["sense"] for r in records}
+    if len(senses) > 1:
+        raise ConfigError("one target cannot serve a minimised and a maximised objective at once: "
+                          "compare them separately", field="--target")
+    for rec, run in zip(records, runs):
+        rec.update(target_record(run.folder, rec["sense"], target))
+
+
+def _paper_frame(paper: str, mechanisms: list[str], params: list[str]) -> pd.DataFrame:
+    """The paper's columns as records (their parameters appended to ``params``)."""
+    precs = paper_records(paper)
+    pmech = PAPER[paper]["mechanism"]
+    if pmech not in mechanisms:
+        raise ConfigError(f"{paper} is the paper's table for the {pmech} mechanism, but the runs are of "
+                          f"{', '.join(mechanisms)}", field="--paper")
+    for name in (k[5:] for k in precs[0] if k.startswith("best.")):
+        if name not in params:
+            params.append(name)
+    return pd.DataFrame(precs)
+
+
+def compare(paths: Iterable[str | Path], *, paper: str | None = None, target: float | None = None,
+            reference_front: str | Path | None = None) -> Comparison:
+    """Read the run folders named by ``paths`` (see runfolder.find_run_folders) into a Comparison.
+
+    With ``target`` (an objective value, in its unit) each run also says whether a
+    feasible design reached it and after how many evaluations (from its journal).
+    Multi-objective runs are also measured by IGD and IGD+ to a reference front
+    (front_compare.py): the front.csv at ``reference_front``, else the union of their fronts.
+    """
+    runs, points = sweep_points(read_runs(paths))
+    records = [run_record(r.folder, r.summary, r.label) for r in runs]
+    axes = _add_sweep_axes(records, points)
     if target is not None:
-        senses = {r["sense"] for r in records}
-        if len(senses) > 1:
-            raise ConfigError("one target cannot serve a minimised and a maximised objective at once: "
-                              "compare them separately", field="--target")
-        for rec, folder in zip(records, folders):
-            rec.update(target_record(folder, rec["sense"], target))
-    params: list[str] = []
-    for s in summaries:
-        for name in parameter_names(s):
-            if name not in params:
-                params.append(name)
-    notes = []
+        _add_target(records, runs, target)
+    front = fronts.reference_front(runs, None if reference_front is None else Path(reference_front))
+    if front is not None:
+        for rec, run in zip(records, runs):
+            rec.update(fronts.front_record(run, front))
+    params = list(dict.fromkeys(name for r in runs for name in r.parameters))
+    notes = fronts.absent(runs, front)
     mechanisms = list(dict.fromkeys(r["mechanism"] for r in records))
     if len(mechanisms) > 1:
         notes.append(f"runs of {len(mechanisms)} mechanisms ({', '.join(mechanisms)}): "
                      "a parameter is blank in the runs of a mechanism that does not have it")
-    paper_df = pd.DataFrame()
-    if paper is not None:
-        precs = paper_records(paper)
-        pmech = PAPER[paper]["mechanism"]
-        if pmech not in mechanisms:
-            raise ConfigError(f"{paper} is the paper's table for the {pmech} mechanism, but the runs are of "
-                              f"{', '.join(mechanisms)}", field="--paper")
-        for name in (k[5:] for k in precs[0] if k.startswith("best.")):
-            if name not in params:
-                params.append(name)
-        paper_df = pd.DataFrame(precs)
-    runs = pd.DataFrame(records)
-    cols = _columns(params, target, axes)
-    runs = runs.reindex(columns=cols)
+    paper_df = _paper_frame(paper, mechanisms, params) if paper is not None else pd.DataFrame()
+    cols = _columns(params, target, axes, front is not None)
+    table = pd.DataFrame(records).reindex(columns=cols)
     if not paper_df.empty:
         paper_df = paper_df.reindex(columns=cols)
-    return Comparison(runs, group_statistics(runs), paper_df, params, paper, notes, target, axes)
+    return Comparison(table, group_statistics(table), paper_df, params, paper, notes, target, axes, front,
+                      fronts.notes(front, runs) if front is not None else [])
 
 
 def _better(values: pd.Series, sense: str) -> float:
@@ -457,17 +375,40 @@ def _better(values: pd.Series, sense: str) -> float:
     return float(vals.max() if sense == "max" else vals.min())
 
 
+def _spread(values: pd.Series) -> dict[str, float]:
+    """Median, min, max, quartiles (pandas' default: linear interpolation) and IQR; NaN for no values."""
+    vals = pd.to_numeric(values, errors="coerce").dropna()
+    if vals.empty:
+        return dict.fromkeys(("median", "min", "max", "q1", "q3", "iqr"), math.nan)
+    q1, q3 = float(vals.quantile(0.25)), float(vals.quantile(0.75))
+    return {"median": float(vals.median()), "min": float(vals.min()), "max": float(vals.max()),
+            "q1": q1, "q3": q3, "iqr": q3 - q1}
+
+
+def _target_statistics(grp: pd.DataFrame, sense: str) -> dict[str, Any]:
+    reached = grp["reached"].fillna(False).astype(bool)
+    to_target = pd.to_numeric(grp["evaluations_to_target"], errors="coerce").dropna()
+    feasible_best = pd.to_numeric(grp["best_feasible_value"], errors="coerce")
+    return {
+        "target": float(grp["target"].iloc[0]),
+        "reached": int(reached.sum()),
+        "success_rate": float(reached.mean()),
+        "evaluations_to_target_median": float(to_target.median()) if not to_target.empty else math.nan,
+        "best_feasible_value_median": float(feasible_best.median()),
+        "best_feasible_value_best": _better(feasible_best, sense),
+    }
+
+
 def group_statistics(runs: pd.DataFrame) -> pd.DataFrame:
-    """Per (study, optimizer, strategy, settings): the number of runs, the seeds, and for the best
-    value and the evaluations to the best: median, min, max, quartiles and IQR.
+    """Per (study, optimizer, strategy, settings): the number of runs, the seeds, and the spread
+    (``_spread``) of the best value and of the evaluations to the best (and, for fronts, of IGD
+    and IGD+).
 
     Runs of a sweep are told apart by their swept values (``axes``); other runs with the same
     study, optimiser and strategy but other settings by a fingerprint of those settings.
-    Quartiles are pandas' default (linear interpolation between order statistics).
     Runs without a best value (no evaluation written) count in ``runs`` but not in
     the statistics.
     """
-    rows = []
     if runs.empty:
         return pd.DataFrame()
     swept = "axes" in runs
@@ -477,50 +418,28 @@ def group_statistics(runs: pd.DataFrame) -> pd.DataFrame:
                        sweep=runs["sweep"].fillna("") if swept else "")
     key = ["study", "optimizer", "strategy", "variant", "axes", "sweep"]
     variants = runs[runs["axes"] == ""].groupby(key[:3], sort=False, dropna=False)["variant"].nunique()
+    fields = STAT_FIELDS + (("igd", "igd_plus") if "igd" in runs else ())
+    rows = []
     for values, grp in runs.groupby(key, sort=False, dropna=False):
         study, optimizer, strategy, variant, axes, sweep = values
-        sense = grp["sense"].iloc[0]
         if not axes and variants.get((study, optimizer, strategy), 1) > 1:
             # the same study, optimiser and strategy with other settings (e.g. via --set): told apart
             optimizer = f"{optimizer} [settings {variant}]"
+        first = grp.iloc[0]
         row: dict[str, Any] = {
-            "study": study,
-            "optimizer": optimizer,
-            "mechanism": grp["mechanism"].iloc[0],
-            "objective": grp["objective"].iloc[0],
-            "sense": sense,
-            "objective_unit": grp["objective_unit"].iloc[0],
-            "runs": int(len(grp)),
-            "completed": int((grp["status"] == "completed").sum()),
-            "seeds": [None if pd.isna(s) else int(s) for s in grp["seed"]],
-            "strategy": strategy,
-            "best_value_best": _better(grp["best_value"], sense),
+            "study": study, "optimizer": optimizer, "mechanism": first["mechanism"], "objective": first["objective"],
+            "sense": first["sense"], "objective_unit": first["objective_unit"],
+            "runs": int(len(grp)), "completed": int((grp["status"] == "completed").sum()),
+            "seeds": [None if pd.isna(s) else int(s) for s in grp["seed"]], "strategy": strategy,
+            "best_value_best": _better(grp["best_value"], first["sense"]),
             "model_calls_median": float(pd.to_numeric(grp["model_calls"], errors="coerce").median()),
         }
         if swept:
             row.update(sweep=sweep or None, axes=axes or None)
         if "reached" in grp:
-            reached = grp["reached"].fillna(False).astype(bool)
-            to_target = pd.to_numeric(grp["evaluations_to_target"], errors="coerce").dropna()
-            feasible_best = pd.to_numeric(grp["best_feasible_value"], errors="coerce")
-            row.update({
-                "target": float(grp["target"].iloc[0]),
-                "reached": int(reached.sum()),
-                "success_rate": float(reached.mean()),
-                "evaluations_to_target_median": float(to_target.median()) if not to_target.empty else math.nan,
-                "best_feasible_value_median": float(feasible_best.median()),
-                "best_feasible_value_best": _better(feasible_best, sense),
-            })
-        for col in STAT_FIELDS:
-            vals = pd.to_numeric(grp[col], errors="coerce").dropna()
-            if vals.empty:
-                stats = dict.fromkeys(("median", "min", "max", "q1", "q3", "iqr"), math.nan)
-            else:
-                q1, q3 = float(vals.quantile(0.25)), float(vals.quantile(0.75))
-                stats = {"median": float(vals.median()), "min": float(vals.min()), "max": float(vals.max()),
-                         "q1": q1, "q3": q3, "iqr": q3 - q1}
-            for k, v in stats.items():
-                row[f"{col}_{k}"] = v
+            row.update(_target_statistics(grp, first["sense"]))
+        for col in fields:
+            row.update({f"{col}_{k}": v for k, v in _spread(grp[col]).items()})
         rows.append(row)
     return pd.DataFrame(rows)
 
@@ -705,7 +624,30 @@ def to_markdown(cmp: Comparison, layout: Layout = "auto") -> str:
                      "median over those runs (evaluations up to and including the first such design); "
                      "best feasible: the best feasible value a run found; model calls: mechanism evaluations, "
                      "border searches included")
+    if cmp.reference_front is not None:
+        parts += markdown_fronts(cmp)
     return "\n\n".join(parts) + "\n"
+
+
+def markdown_fronts(cmp: Comparison) -> list[str]:
+    """The multi-objective runs by hypervolume, IGD and IGD+; per group where seeds repeat."""
+    runs = cmp.runs[cmp.runs["front_size"].notna()]
+    body = [[_cell(r["run"]), _cell(r["optimizer"]), _cell(_int(r["seed"])), fmt_number(_int(r["front_size"])),
+             fmt_number(r["hypervolume"]), fmt_number(r["igd"], 4), fmt_number(r["igd_plus"], 4)]
+            for r in runs.to_dict("records")]
+    parts = ["## Fronts: hypervolume and distance to the reference front",
+             _md_table(["run", "optimizer", "seed", "front size", "hypervolume", "IGD", "IGD+"], body,
+                       ["l", "l"] + ["r"] * 5)]
+    groups = cmp.groups[cmp.groups["igd_median"].notna() & (cmp.groups["runs"] > 1)] if not cmp.groups.empty \
+        else cmp.groups
+    if not groups.empty:
+        rows = [[_cell(g["study"]), _cell(g["optimizer"]), str(g["runs"])]
+                + [fmt_number(g[f"{c}_{k}"], 4) for c in ("best_value", "igd", "igd_plus") for k in ("median", "iqr")]
+                for g in groups.to_dict("records")]
+        parts.append(_md_table(["study", "optimizer", "runs", "hypervolume: median", "IQR", "IGD: median", "IQR",
+                                "IGD+: median", "IQR"], rows, ["l", "l"] + ["r"] * 7))
+    parts.append("\n".join(f"- {n}" for n in cmp.front_notes))
+    return parts
 
 
 def to_csv(cmp: Comparison) -> str:

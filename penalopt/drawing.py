@@ -19,7 +19,7 @@ DPI = 120
 
 def save_png(fig, path) -> Path:
     """Write the figure as PNG through a temporary file in the same folder, then rename."""
-    from .results import atomic_write
+    from .atomic import atomic_write
 
     path = Path(path)
     try:

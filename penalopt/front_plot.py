@@ -12,38 +12,27 @@ far out by construction). The axes span the feasible designs.
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import numpy as np
 
 from .drawing import figure, save_png
-from .errors import OutputError
-from .results import FRONT, load_summary, read_evaluations
+from .runfolder import Run, load_summary
 
 
 def front_data(folder: Path) -> dict:
     """The objectives, the front, the other evaluations and G of a multi-objective run folder."""
-    folder = Path(folder)
-    summary = load_summary(folder)
-    objectives = summary.get("objectives")
-    if not objectives or "front" not in summary:
-        raise OutputError(f"{folder}: not a multi-objective run (its summary has no front)")
-    names = [o["name"] for o in objectives]
-    path = folder / FRONT
-    try:
-        with open(path, newline="", encoding="utf-8") as fh:
-            rows = list(csv.DictReader(fh))
-    except FileNotFoundError:
-        raise OutputError(f"{folder}: no {FRONT}") from None
-    front = np.array([[float(r[n]) for n in names] for r in rows]).reshape(-1, len(names))
+    run = Run(Path(folder), Path(folder).name, load_summary(folder))
+    rows, front = run.front()  # OutputError for a run of one objective
+    names = [o["name"] for o in run.objectives]
     designs = [{k: float(v) for k, v in r.items() if k not in names and k != "evaluation"} for r in rows]
-    ev = read_evaluations(folder)
+    ev = run.evaluations()
     raw = ev[[f"raw_value_{n}" for n in names]].to_numpy(dtype=float)
     feasible = ev["feasible"].to_numpy(dtype=bool)
     closed = ~feasible & np.all(np.isfinite(raw), axis=1)
+    summary = run.summary
     ref = summary["front"]["reference_point"]
-    return {"objectives": objectives, "names": names, "front": front, "rows": rows, "designs": designs,
+    return {"objectives": run.objectives, "names": names, "front": front, "rows": rows, "designs": designs,
             "feasible": raw[feasible],
             "infeasible": raw[closed], "G": np.array([summary["reference_values"][n] for n in names]),
             "reference": np.array([ref[n] for n in names]), "hypervolume": summary["front"]["hypervolume"]}

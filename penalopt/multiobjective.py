@@ -33,7 +33,9 @@ from .mechanisms.base import Mechanism, MechanismResult, Objective
 from .optimizers.base import Problem
 from .pareto import hypervolume
 from .penalty import EvaluationBatch, PenalisedObjective, PenaltySettings, _BIG
-from .results import FRONT, HISTORY_COLUMNS, Journal, _fmt, atomic_write_text, multi_evaluation_spec
+from .atomic import atomic_write_text
+from .journal import Journal
+from .schema import FRONT, HISTORY_COLUMNS, fmt_cell, multi_evaluation_spec
 
 HYPERVOLUME = Objective("hypervolume", "max", "", "hypervolume of the feasible non-dominated designs")
 
@@ -242,7 +244,7 @@ class FrontJournal(Journal):
                          "iteration": self.iteration + 1, "front_size": len(self.front)}
 
     def _history_extra(self) -> list[str]:
-        return [_fmt(self.front.hypervolume), str(len(self.front))]
+        return [fmt_cell(self.front.hypervolume), str(len(self.front))]
 
 
 class MultiProblem(Problem):
@@ -325,8 +327,8 @@ class MultiObjectiveSetup:
             return header, []
         values = front.costs * self.objective.senses
         order = np.lexsort(values.T[::-1])
-        rows = [[str(int(front.evaluations[i]))] + [_fmt(float(v)) for v in front.designs[i]]
-                + [_fmt(float(v)) for v in values[i]] for i in order]
+        rows = [[str(int(front.evaluations[i]))] + [fmt_cell(float(v)) for v in front.designs[i]]
+                + [fmt_cell(float(v)) for v in values[i]] for i in order]
         return header, rows
 
     def write_front(self, folder: Path, journal: FrontJournal, parameter_names: list[str]) -> None:

@@ -21,7 +21,7 @@ from typing import Callable
 
 import numpy as np
 
-from .penalty import EvaluationBatch
+from .records import EvaluationBatch
 
 _WORKER_OBJECTIVE = None
 

@@ -10,6 +10,11 @@ first. More: the exact slicing algorithm (HSO, While et al. 2006): sort by the
 last objective, and add each slab between two consecutive values times the
 (m − 1)-dimensional hypervolume of the points below it. Exponential in m in the
 worst case, fine for the few objectives and small fronts of a design study.
+
+The distance of a front A to a reference front R: IGD, the mean over r in R of the
+Euclidean distance from r to the nearest a in A; IGD+ (Ishibuchi et al. 2015), the same
+with d+(a, r) = ‖max(a − r, 0)‖, which counts only where a is worse than r and so never
+rewards a front for lying beyond R (it is weakly Pareto compliant; IGD is not).
 """
 
 from __future__ import annotations
@@ -97,3 +102,25 @@ def contributions(costs: np.ndarray, reference: np.ndarray) -> np.ndarray:
     f = np.asarray(costs, dtype=float)
     total = hypervolume(f, reference)
     return np.array([total - hypervolume(np.delete(f, i, axis=0), reference) for i in range(f.shape[0])])
+
+
+def _distances_to(costs: np.ndarray, reference: np.ndarray, plus: bool) -> np.ndarray:
+    """(|R|,) distance from each reference point to its nearest point of ``costs`` (inf for no points)."""
+    r = np.asarray(reference, dtype=float)
+    a = np.asarray(costs, dtype=float).reshape(-1, r.shape[-1])
+    if a.shape[0] == 0:
+        return np.full(r.shape[0], np.inf)
+    gap = a[None, :, :] - r[:, None, :]  # (|R|, |A|, m): a − r
+    if plus:
+        gap = np.maximum(gap, 0.0)
+    return np.sqrt((gap * gap).sum(axis=2)).min(axis=1)
+
+
+def igd(costs: np.ndarray, reference: np.ndarray) -> float:
+    """Inverted generational distance of ``costs`` (n, m) to the ``reference`` front (k, m), minimisation."""
+    return float(_distances_to(costs, reference, plus=False).mean())
+
+
+def igd_plus(costs: np.ndarray, reference: np.ndarray) -> float:
+    """IGD+ of ``costs`` (n, m) to the ``reference`` front (k, m), minimisation."""
+    return float(_distances_to(costs, reference, plus=True).mean())

@@ -29,6 +29,7 @@ import numpy as np
 from .bracket import margin_root
 from .errors import AssemblyError
 from .mechanisms.base import Mechanism, MechanismResult, PluginFault
+from .records import EvaluationBatch
 from .strategies import conditioning_eps, make_strategy
 
 
@@ -54,33 +55,6 @@ class PenaltySettings:
     bisection_tol: float = 1e-6  # stop when the bracket on [G, X] is this short (in the distance metric)
     max_bisections: int = 60
     strategy: Literal["border", "death", "static", "deb"] = "border"  # strategies.py; border is the method's
-
-
-@dataclass
-class EvaluationBatch:
-    """Records of a batch of evaluations (arrays over the batch)."""
-
-    designs: np.ndarray  # (n, d)
-    value: np.ndarray  # penalised value, in the objective's own sense and unit
-    cost: np.ndarray  # what optimisers minimise: value for "min", −value for "max"
-    raw_value: np.ndarray  # objective at X where the loops close, else NaN
-    feasible: np.ndarray
-    reason: np.ndarray  # "" where feasible
-    border: np.ndarray  # (n, d) B', NaN where feasible or not searched
-    border_value: np.ndarray  # f(B')
-    distance: np.ndarray  # d(B', X); 0 where feasible
-    nr_iterations: np.ndarray
-    model_calls: np.ndarray  # mechanism evaluations spent on this record (1 + bisection steps)
-    # margin-only evaluations (Mechanism.margin) spent by the border search on this record; not
-    # model calls and not journalled (a journal read back has zeros here)
-    margin_calls: np.ndarray | None = None
-
-    def __post_init__(self):
-        if self.margin_calls is None:
-            self.margin_calls = np.zeros(len(self.designs), dtype=np.int64)
-
-    def __len__(self) -> int:
-        return self.designs.shape[0]
 
 
 class PenalisedObjective:

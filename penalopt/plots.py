@@ -28,10 +28,12 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from .compare import PAPER, as_number, fmt_number, parameter_names, run_labels
 from .drawing import figure, save_png as _save
 from .errors import ConfigError, OutputError
-from .results import STUDY_COPY, find_run_folders, load_summary, read_history
+from .formatting import fmt_number
+from .paper import paper_table
+from .runfolder import Run, as_number, load_summary, read_runs, run_labels
+from .schema import STUDY_COPY
 
 KINDS = ("convergence", "design", "slice", "animation", "front", "all")
 X_AXES = {"evaluations": ("evaluations", "evaluations"),
@@ -83,20 +85,16 @@ def plot_convergence(folders: Sequence[str | Path], out: str | Path, *, x: str =
     """
     if x not in X_AXES:
         raise ConfigError(f"unknown x-axis {x!r}; allowed: {', '.join(X_AXES)}", field="--x")
-    if paper is not None and paper not in PAPER:
-        raise ConfigError(f"unknown paper table {paper!r}; allowed: {', '.join(PAPER)}", field="--paper")
+    table = paper_table(paper) if paper is not None else None
     folders = [Path(f) for f in folders]
     if not folders:
         raise OutputError("no run folders to plot")
     labels = list(labels) if labels is not None else run_labels(folders)
-    runs = []
-    for folder, label in zip(folders, labels):
-        summary = load_summary(folder)
-        runs.append((label, summary, read_history(folder)))
     panels: dict[tuple[str, str], list] = {}
-    for run in runs:
-        obj = run[1]["objective"]
-        panels.setdefault((obj["name"], obj.get("unit", "")), []).append(run)
+    for folder, label in zip(folders, labels):
+        run = Run(folder, label, load_summary(folder))
+        obj = run.summary["objective"]
+        panels.setdefault((obj["name"], obj.get("unit", "")), []).append((label, run.summary, run.history()))
 
     col, xlabel = X_AXES[x]
     fig = figure(9.0, 4.2 * len(panels) + 0.6)
@@ -112,9 +110,9 @@ def plot_convergence(folders: Sequence[str | Path], out: str | Path, *, x: str =
             tag = f"{summary.get('optimizer')}, seed {summary.get('seed')}"
             ax.step(h[col].to_numpy(), h["best_value"].to_numpy(), where="post", lw=1.6,
                     label=f"{label} ({tag}): {_fmt(final)} {unit}")
-        if paper is not None:
+        if table is not None:
             styles = iter([":", "--", "-."] * 3)
-            for ref in PAPER[paper]["columns"]:
+            for ref in table["columns"]:
                 if ref["objective"] == name:
                     ax.axhline(ref["value"], color="0.35", lw=1.1, ls=next(styles),
                                label=f"{ref['label']} {_fmt(ref['value'])} {unit}")
@@ -358,51 +356,55 @@ def plot_runs(paths: Iterable[str | Path], out_dir: str | Path, *, kind: str = "
     """
     if kind not in KINDS:
         raise ConfigError(f"unknown kind {kind!r}; allowed: {', '.join(KINDS)}", field="--kind")
-    folders = find_run_folders(paths)
-    labels = run_labels(folders)
+    runs = read_runs(paths)
     if kind in ("slice", "all"):
         # check the slice options on every run before drawing anything
         if points < 3:
             raise ConfigError(f"must be at least 3 (got {points})", field="--points")
         if not t_max > 0 or not math.isfinite(t_max):
             raise ConfigError(f"must be a positive number (got {t_max})", field="--t-max")
-        if parameter is not None:
-            for folder in folders:
-                names = parameter_names(load_summary(folder))
-                if parameter not in names:
-                    raise ConfigError(f"unknown parameter {parameter!r} for the run in {folder}; it has: {', '.join(names)}",
-                                      field="--parameter")
+        for run in runs if parameter is not None else []:
+            if parameter not in run.parameters:
+                raise ConfigError(f"unknown parameter {parameter!r} for the run in {run.folder}; it has: "
+                                  f"{', '.join(run.parameters)}", field="--parameter")
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise OutputError(f"{out_dir}: exists and is not a folder")
     written: list[Path] = []
     if kind in ("convergence", "all"):
-        written.append(plot_convergence(folders, out_dir / "convergence.png", x=x, paper=paper, labels=labels))
-    for folder, label in zip(folders, labels):
-        name = _safe_name(label)
-        multi = "front" in load_summary(folder)  # a multi-objective run: a front, no best design
-        if kind == "front" or (kind == "all" and multi):
+        written.append(plot_convergence([r.folder for r in runs], out_dir / "convergence.png", x=x, paper=paper,
+                                        labels=[r.label for r in runs]))
+    for run in runs:
+        if kind == "front" or (kind == "all" and run.multi):  # a front, no best design
             from .front_plot import plot_front
 
-            written.append(plot_front(folder, out_dir / f"front-{name}.png", label=label))
-        if kind == "front" or (kind == "all" and multi):
-            continue
-        if kind in ("design", "all"):
-            try:
-                written.append(plot_design(folder, out_dir / f"design-{name}.png", label=label))
-            except NoDrawing as exc:
-                if kind == "design" or notes is None:
-                    raise
-                notes.append(f"no design figure: {exc}")  # a mechanism without drawing stops nothing else
-        if kind == "animation" or (kind == "all" and getattr(load_run_study(folder).mechanism, "animate", None)):
-            written.append(plot_animation(folder, out_dir / f"motion-{name}.gif", label=label))
-        if kind in ("slice", "all"):
-            suffix = f"-{_safe_name(parameter)}" if parameter else ""
-            try:
-                written.append(plot_slice(folder, out_dir / f"slice-{name}{suffix}.png", t_max=t_max, points=points,
-                                          parameter=parameter, label=label))
-            except DegenerateSlice as exc:
-                if notes is None:
-                    raise
-                notes.append(f"{folder}: no slice: {exc.detail}")
+            written.append(plot_front(run.folder, out_dir / f"front-{_safe_name(run.label)}.png", label=run.label))
+        else:
+            written += _run_figures(run, out_dir, kind, parameter, t_max, points, notes)
+    return written
+
+
+def _run_figures(run: Run, out_dir: Path, kind: str, parameter: str | None, t_max: float, points: int,
+                 notes: list[str] | None) -> list[Path]:
+    """The design, animation and slice figures of one run of one objective, as ``kind`` asks."""
+    folder, label, name = run.folder, run.label, _safe_name(run.label)
+    written: list[Path] = []
+    if kind in ("design", "all"):
+        try:
+            written.append(plot_design(folder, out_dir / f"design-{name}.png", label=label))
+        except NoDrawing as exc:
+            if kind == "design" or notes is None:
+                raise
+            notes.append(f"no design figure: {exc}")  # a mechanism without drawing stops nothing else
+    if kind == "animation" or (kind == "all" and getattr(load_run_study(folder).mechanism, "animate", None)):
+        written.append(plot_animation(folder, out_dir / f"motion-{name}.gif", label=label))
+    if kind in ("slice", "all"):
+        suffix = f"-{_safe_name(parameter)}" if parameter else ""
+        try:
+            written.append(plot_slice(folder, out_dir / f"slice-{name}{suffix}.png", t_max=t_max, points=points,
+                                      parameter=parameter, label=label))
+        except DegenerateSlice as exc:
+            if notes is None:
+                raise
+            notes.append(f"{folder}: no slice: {exc.detail}")
     return written

@@ -1,7 +1,7 @@
 """What a finished run says, as tables (``penalopt show``) and as one HTML page (``penalopt report``).
 
-Both read only the run folders (summary.json through compare.load_summary, and
-for the figures history.csv and study.yaml through plots). The tables are plain
+Both read only the run folders (through runfolder.read_runs, and for the figures
+history.csv and study.yaml through plots). The tables are plain
 data (``Table``): the terminal and the HTML page render the same ones.
 """
 
@@ -16,11 +16,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
-from .compare import as_number, parameter_names, run_labels
 from .errors import ConfigError, OutputError
 from .formatting import fmt_number, fmt_seconds
 from .mechanisms import MECHANISMS, describe_reason
-from .results import find_run_folders, load_summary
+from .runfolder import Run, as_number, parameter_names, read_runs
 
 
 @dataclass
@@ -159,20 +158,27 @@ def runs_table(summaries: Sequence[dict[str, Any]], labels: Sequence[str]) -> Ta
 
 @dataclass
 class RunReport:
-    folder: Path
-    label: str
-    summary: dict[str, Any]
+    """A run with the tables that tell it (``penalopt show``, one section of the page)."""
+
+    run: Run
     tables: list[Table]
 
+    @property
+    def folder(self) -> Path:
+        return self.run.folder
 
-def read_runs(paths: Iterable[str | Path]) -> list[RunReport]:
-    folders = find_run_folders(paths)
-    labels = run_labels(folders)
-    out = []
-    for folder, label in zip(folders, labels):
-        summary = load_summary(folder)
-        out.append(RunReport(folder, label, summary, run_tables(summary, label)))
-    return out
+    @property
+    def label(self) -> str:
+        return self.run.label
+
+    @property
+    def summary(self) -> dict[str, Any]:
+        return self.run.summary
+
+
+def run_reports(paths: Iterable[str | Path]) -> list[RunReport]:
+    """The runs named by ``paths`` (runfolder.read_runs), each with its tables."""
+    return [RunReport(run, run_tables(run.summary, run.label)) for run in read_runs(paths)]
 
 
 # -- the HTML page ------------------------------------------------------------------------
@@ -236,7 +242,7 @@ def html_report(paths: Iterable[str | Path], *, title: str | None = None, notes:
     """
     from . import plots
 
-    runs = read_runs(paths)
+    runs = run_reports(paths)
     notes = notes if notes is not None else []
     title = title or ("penalopt report: " + ", ".join(r.label for r in runs))
     parts = [f"<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\"><title>{html.escape(title)}</title>",
@@ -251,7 +257,7 @@ def html_report(paths: Iterable[str | Path], *, title: str | None = None, notes:
             parts.append(f"<h2>{html.escape(r.label)}</h2><div class=\"tables\">")
             parts.extend(table_html(t) for t in r.tables)
             parts.append("</div>")
-            if "front" in r.summary:  # several objectives: the front, each point named in a table
+            if r.run.multi:  # several objectives: the front, each point named in a table
                 parts.extend(_front_html(r, tmp_dir / f"front-{k}.png"))
                 continue
             for kind, draw, caption in (

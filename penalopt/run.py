@@ -29,7 +29,7 @@ import numpy as np
 
 from . import __version__
 from .optimizers.base import IterationRecord, OptimizerOutcome, Problem
-from .results import Journal
+from .journal import Journal
 
 @dataclass(frozen=True)
 class RunProgress:
@@ -164,7 +164,9 @@ def execute(study, journal: Journal, *, progress: ProgressFn | None = None) -> R
                                  feasible.get("value", math.nan)))
 
     offset = journal.replay_wall_s  # wall time already spent before a resume
-    make_problem = Problem if multi is None else functools.partial(multi.problem, journal=journal)
+    # one best so far: the journal's, which the problem reads (a multi-objective problem's is its front's)
+    make_problem = (functools.partial(Problem, best=journal.best_so_far) if multi is None
+                    else functools.partial(multi.problem, journal=journal))
     problem = make_problem(EvaluationChain(evaluate, journal, stop), study.lower, study.upper, study.x0,
                            study.termination, sense=sense, on_iteration=on_iteration,
                            clock=lambda: time.perf_counter() + offset)

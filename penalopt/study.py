@@ -16,16 +16,19 @@ import numpy as np
 import pandas as pd
 import yaml
 
+from .atomic import atomic_write_json, atomic_write_text, jsonable
 from .config import StudySpec, resolve_mechanism, resolve_optimizer, split_optimizer
 from .errors import AssemblyError, ConfigError, OutputError
+from .journal import Journal
 from .mechanisms import AssemblySettings, Mechanism, MechanismContractError, PluginFault
 from .mechanisms.base import MechanismOptionError
 from .optimizers import Termination
 from .optimizers.base import OptimizerOptions
 from .penalty import PenalisedObjective, PenaltySettings
 from .registry import import_roots, plugin_path
-from .results import SUMMARY, STUDY_COPY, Journal, atomic_write_json, atomic_write_text, claim_run_folder, jsonable, run_status
 from .run import ProgressFn, build_summary, execute
+from .runfolder import claim_run_folder, run_status
+from .schema import STUDY_COPY, SUMMARY
 
 
 @dataclass
@@ -311,7 +314,7 @@ def run_study(study: Study, folder: Path | None = None, *, force: bool = False, 
               resume: bool = False, write: bool = True) -> StudyResult:
     """Run the optimiser on the penalised objective; with ``write`` (the default) into a run folder.
 
-    With ``resume`` the folder's journal is replayed first (see results.Journal).
+    With ``resume`` the folder's journal is replayed first (see journal.Journal).
     Without ``write`` nothing touches the disk: the journal is kept in memory.
     """
     f_g = check_reference(study)

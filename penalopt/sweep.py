@@ -38,9 +38,11 @@ from typing import Any, Callable, Literal
 import pandas as pd
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from .atomic import atomic_write_text, check_writable
 from .config import _pydantic_error, load_yaml
 from .errors import ConfigError
-from .results import HISTORY, atomic_write_text, check_writable, read_last_iteration, read_summary_or_none, run_status
+from .runfolder import read_last_iteration, read_summary_or_none, run_status
+from .schema import HISTORY
 
 
 class SweepSpec(BaseModel):

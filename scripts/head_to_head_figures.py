@@ -16,8 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from penalopt.compare import find_run_folders, load_summary, strategy_label
-from penalopt.results import read_evaluations
+from penalopt.runfolder import find_run_folders, load_summary, read_evaluations, strategy_label
 
 COLOURS = {"border": "#e41a1c", "death": "#377eb8", "static": "#4daf4a", "deb": "#984ea3"}
 

@@ -1,7 +1,7 @@
 """A small mutation run over the core modules: plant one bug at a time, run the fast tests that guard it.
 
     python scripts/mutation.py                  # 8 mutants per module, writes docs/mutation-report.md
-    python scripts/mutation.py --only results.py --limit 20 --report quick.md
+    python scripts/mutation.py --only journal.py --limit 20 --report quick.md
     python scripts/mutation.py --list           # print the mutants without running anything
 
 Each mutant is one hand-picked operator applied at one place of the source (see find_mutants):
@@ -35,7 +35,8 @@ ROOT = Path(__file__).resolve().parent.parent
 MODULES = [
     "penalopt/penalty.py",
     "penalopt/assembly.py",
-    "penalopt/results.py",
+    "penalopt/journal.py",
+    "penalopt/schema.py",
     "penalopt/optimizers/base.py",
     "penalopt/optimizers/polish.py",
     "penalopt/optimizers/simplex.py",
@@ -44,10 +45,11 @@ MODULES = [
 ]
 
 # the parts of a module that are mutated (top-level function and class names; None: all of it).
-# results.py: the journal and its CSV reading and writing, not the folder and file plumbing
+# journal.py and schema.py: the journal and its CSV reading and writing, not the folder and file plumbing
 SCOPE = {
-    "penalopt/results.py": {"Journal", "_complete_lines", "_rewrite_prefix", "_batches_from_rows", "_fmt", "_parse",
-                            "evaluation_columns", "jsonable"},
+    "penalopt/journal.py": {"Journal", "FileSink", "MemorySink", "_rewrite"},
+    "penalopt/schema.py": {"complete_lines", "batches_from_rows", "_batch_from_rows", "fmt_cell", "_parse_float",
+                           "evaluation_columns", "batch_rows"},
     "penalopt/penalty.py": {"PenalisedObjective", "reason_code", "describe_reason"},
 }
 
@@ -56,7 +58,9 @@ TESTS = {
     "penalopt/penalty.py": ["tests/test_penalty.py", "tests/test_option_wiring.py", "tests/test_border_search.py",
                             "tests/test_reliability.py", "-k", "penalty or assembly or border or margin or returns_nan"],
     "penalopt/assembly.py": ["tests/test_assembly.py", "tests/test_option_wiring.py", "-k", "assembly"],
-    "penalopt/results.py": ["tests/test_kill_resume.py", "tests/test_reliability.py", "-k", "resume or disk"],
+    "penalopt/journal.py": ["tests/test_journal.py", "tests/test_kill_resume.py", "tests/test_reliability.py",
+                            "-k", "journal or resume or disk or sink"],
+    "penalopt/schema.py": ["tests/test_journal.py", "tests/test_kill_resume.py", "-k", "journal or resume or sink"],
     "penalopt/optimizers/base.py": ["tests/test_termination.py", "tests/test_option_wiring.py"],
     "penalopt/optimizers/polish.py": ["tests/test_option_wiring.py", "-k", "polish"],
     "penalopt/optimizers/simplex.py": ["tests/test_termination.py", "tests/test_option_wiring.py"],
@@ -298,11 +302,11 @@ def run_tests(repo: Path, tests: list[str], timeout: float) -> tuple[str, float]
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--only", help="comma-separated module file names (e.g. results.py,simplex.py)")
+    ap.add_argument("--only", help="comma-separated module file names (e.g. journal.py,simplex.py)")
     ap.add_argument("--limit", type=int, default=8, help="at most this many mutants per module, evenly spread "
                     "over the source (0: all)")
     ap.add_argument("--list", action="store_true", help="list the mutants and exit")
-    ap.add_argument("--pick", help="only the mutants at these places, e.g. penalty.py:145,results.py:177")
+    ap.add_argument("--pick", help="only the mutants at these places, e.g. penalty.py:145,journal.py:177")
     ap.add_argument("--no-baseline", action="store_true",
                     help="skip the unmutated run of each test selection (then every mutant gets --timeout)")
     ap.add_argument("--rescore", metavar="LOG[,LOG]", help="rewrite the report from the printed logs of runs (a later "

@@ -22,7 +22,7 @@ from typer.testing import CliRunner
 
 import penalopt
 from conftest import CONFIGS
-from penalopt.results import read_summary
+from penalopt.runfolder import read_summary
 from penalopt.run import RunProgress
 from penalopt_cli.app import app
 

@@ -20,7 +20,7 @@ from conftest import CONFIGS, REPO
 from penalopt.config import FILL
 from penalopt.mechanisms import MECHANISMS
 from penalopt.optimizers import OPTIMIZERS, Termination
-from penalopt.results import read_last_iteration, read_summary
+from penalopt.runfolder import read_last_iteration, read_summary
 from penalopt_cli.app import app
 from penalopt_cli.progress import Budget, RunMeter, plain_line
 from penalopt.run import RunProgress

@@ -11,6 +11,9 @@ import pytest
 from typer.testing import CliRunner
 
 from penalopt import compare as cmp
+from penalopt.formatting import fmt_number
+from penalopt.paper import PAPER
+from penalopt.runfolder import find_run_folders, run_labels
 from penalopt.errors import ConfigError, OutputError
 from penalopt.mechanisms import MECHANISMS
 
@@ -92,10 +95,10 @@ def test_single_run_record(tmp_path):
 def test_container_folder_expands_to_sorted_runs(seeds):
     (seeds / "unfinished").mkdir()  # a run folder without summary.json inside a container is not a run
     (seeds / "unfinished" / "history.csv").write_text("iteration,evaluations,best_value,wall_s\n")
-    folders = cmp.find_run_folders([seeds])
+    folders = find_run_folders([seeds])
     assert [f.name for f in folders] == ["simplex-seed1", "simplex-seed2", "simplex-seed3", "simplex-seed4"]
     # a folder two levels up works too, and naming a run twice keeps it once
-    again = cmp.find_run_folders([seeds.parent, seeds / "simplex-seed2", seeds / "simplex-seed2" / "summary.json"])
+    again = find_run_folders([seeds.parent, seeds / "simplex-seed2", seeds / "simplex-seed2" / "summary.json"])
     assert [f.name for f in again] == ["simplex-seed1", "simplex-seed2", "simplex-seed3", "simplex-seed4"]
 
 
@@ -130,7 +133,7 @@ def test_labels_are_unique_short_paths(tmp_path):
     a = make_run(tmp_path / "hunt" / "simplex-seed1")
     b = make_run(tmp_path / "ejector" / "simplex-seed1")
     c = make_run(tmp_path / "ejector" / "ga-seed1")
-    assert cmp.run_labels([a, b, c]) == ["hunt/simplex-seed1", "ejector/simplex-seed1", "ga-seed1"]
+    assert run_labels([a, b, c]) == ["hunt/simplex-seed1", "ejector/simplex-seed1", "ga-seed1"]
 
 
 # -- groups -----------------------------------------------------------------------------
@@ -291,7 +294,7 @@ def test_paper_table1(tmp_path):
 
 
 def test_paper_tables_use_the_mechanisms_parameters():
-    for table in cmp.PAPER.values():
+    for table in PAPER.values():
         mech = MECHANISMS[table["mechanism"]]
         for col in table["columns"]:
             assert list(col["design"]) == [p.name for p in mech.parameters]
@@ -307,12 +310,12 @@ def test_paper_table_of_another_mechanism_is_refused(tmp_path):
 
 
 def test_fmt_number():
-    assert cmp.fmt_number(263.6) == "263.6"
-    assert cmp.fmt_number(0.0061) == "0.0061"
-    assert cmp.fmt_number(300.0) == "300"
-    assert cmp.fmt_number(1108) == "1108"
-    assert cmp.fmt_number(float("nan")) == ""
-    assert cmp.fmt_number(None) == ""
+    assert fmt_number(263.6) == "263.6"
+    assert fmt_number(0.0061) == "0.0061"
+    assert fmt_number(300.0) == "300"
+    assert fmt_number(1108) == "1108"
+    assert fmt_number(float("nan")) == ""
+    assert fmt_number(None) == ""
 
 
 # -- the command line -------------------------------------------------------------------

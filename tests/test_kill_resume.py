@@ -253,11 +253,11 @@ def test_a_fresh_run_says_it_replayed_nothing_and_numbers_its_batches(tmp_path):
 
 
 def test_closing_the_journal_closes_its_files(tmp_path):
-    from penalopt.results import Journal
+    from penalopt.journal import Journal
 
     j = Journal(tmp_path, ["x", "z", "l"])
-    handles = (j._eval_fh, j._hist_fh)
-    assert not any(fh.closed for fh in handles)
+    handles = j.sink.handles
+    assert len(handles) == 2 and not any(fh.closed for fh in handles)  # evaluations.csv, history.csv
     j.close()
     assert all(fh.closed for fh in handles)
 

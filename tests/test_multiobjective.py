@@ -19,7 +19,7 @@ import pytest
 
 from penalopt.config import load_study
 from penalopt.pareto import hypervolume, non_dominated
-from penalopt.results import read_evaluations
+from penalopt.runfolder import read_evaluations
 from penalopt.study import build_study, resume_study, run_study
 
 ROOT = Path(__file__).resolve().parent.parent

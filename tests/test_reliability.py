@@ -203,7 +203,7 @@ def test_a_full_disk_mid_run_gives_one_clear_error_and_keeps_the_journal(tmp_pat
     import errno
 
     from penalopt.errors import OutputError
-    from penalopt.results import Journal
+    from penalopt.journal import Journal
 
     calls = {"n": 0}
     original = Journal.write_iteration

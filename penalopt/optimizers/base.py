@@ -14,6 +14,7 @@ from typing import Any, Callable, ClassVar, Protocol
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from ..records import BestSoFar
 from ..registry import Registry
 
 
@@ -55,8 +56,9 @@ class IterationRecord:
 class Problem:
     """A batched cost function with bookkeeping of the best point and the stopping tests.
 
-    ``on_batch(designs, costs_batch)`` and ``on_iteration(record)`` are hooks for
-    the journal; they see every evaluation and every iteration.
+    ``on_iteration(record)`` is the journal's hook; it sees every iteration. The best point
+    is ``best`` (a BestSoFar): the problem keeps its own, unless it is handed the one the
+    journal keeps as it records the batches its cost function returns (then it only reads it).
     """
 
     def __init__(
@@ -70,6 +72,7 @@ class Problem:
         sense: float = 1.0,
         on_iteration: Callable[[IterationRecord], None] | None = None,
         clock: Callable[[], float] = time.perf_counter,
+        best: BestSoFar | None = None,
     ):
         self._cost = cost
         self.lower = np.asarray(lower, dtype=float)
@@ -82,12 +85,27 @@ class Problem:
         self._t0 = clock()
         self.n_evaluations = 0
         self.iteration = 0
-        self.best_x: np.ndarray | None = None
-        self.best_cost = np.inf
-        self.best_evaluation = -1
+        self._keeps_best = best is None
+        self.best = BestSoFar() if best is None else best
         self._stall = 0
         self._best_at_last_iteration = np.inf
         self.stop_reason: str | None = None
+
+    @property
+    def best_x(self) -> np.ndarray | None:
+        return self.best.design
+
+    @property
+    def best_cost(self) -> float:
+        return self.best.cost
+
+    @best_cost.setter
+    def best_cost(self, cost: float) -> None:  # a multi-objective problem's best is its front's −hypervolume
+        self.best.cost = cost
+
+    @property
+    def best_evaluation(self) -> int:
+        return self.best.evaluation
 
     @property
     def dim(self) -> int:
@@ -116,11 +134,8 @@ class Problem:
         designs = np.atleast_2d(np.asarray(designs, dtype=float))
         costs = np.asarray(self._cost(designs), dtype=float)
         costs = np.where(np.isfinite(costs), costs, np.inf)
-        i = int(np.argmin(costs))
-        if costs[i] < self.best_cost:
-            self.best_cost = float(costs[i])
-            self.best_x = designs[i].copy()
-            self.best_evaluation = self.n_evaluations + i
+        if self._keeps_best:
+            self.best.offer(designs, costs, self.n_evaluations)
         self.n_evaluations += designs.shape[0]
         return costs
 
