@@ -264,82 +264,103 @@ def plot_slice(folder: str | Path, out: str | Path, *, t_max: float = 2.0, point
     coord, xs = slice_designs(study, best, t_max=t_max, points=points, parameter=parameter)
     batch = study.objective(xs)
     obj = study.mechanism.objective
-    unit = obj.unit
-    g = study.objective.reference
-    f_g = study.objective.reference_value()
-    feasible = batch.feasible.astype(bool)
-    raw = batch.raw_value
-    value = batch.value
-    codes = ["" if ok else _reason_label(str(r)) for ok, r in zip(feasible, batch.reason)]
-
     fig = figure(10.0, 8.0)
-    ax_pen, ax_raw = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [1.0, 1.2]})
+    axes = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [1.0, 1.2]})
+    _shade_reasons(axes, coord, batch)
+    _slice_lines(axes, coord, batch, study.objective.settings.slope)
+    best_value = as_number(summary["best"].get("value"))
+    if parameter is None:
+        xlabel = "t, with X = G + t·(best − G)   (t = 0: G, t = 1: best design)"
+        marks = [(0.0, study.objective.reference_value(), "G", "s"), (1.0, best_value, "best", "*")]
+        _border_points(axes, batch, study.objective.reference, best)
+    else:
+        j = study.names.index(parameter)
+        xlabel = f"{parameter} [{study.mechanism.units[parameter]}]   (other parameters at the best design)"
+        marks = [(best[j], best_value, "best", "*")]
+        for bound in (study.lower[j], study.upper[j]):
+            for ax in axes:
+                ax.axvline(bound, color="0.4", lw=0.9, ls="-.",
+                           label="bounds" if bound == study.lower[j] and ax is axes[1] else None)
+    for ax in axes:
+        for xm, ym, name, marker in marks:
+            ax.plot([xm], [ym], ls="none", marker=marker, ms=11 if marker == "*" else 7, color="tab:green", mec="black",
+                    label=name if ax is axes[1] else None)
+    _zoom_on_the_objective(axes[1], batch.raw_value, [ym for _, ym, _, _ in marks])
+    title = (f"{summary.get('study')} ({label}): penalised objective "
+             + ("along G → best" if parameter is None else f"along {parameter}")
+             + f", {obj.name} {'maximised' if obj.sense == 'max' else 'minimised'}")
+    _label_slice(fig, axes, f"{obj.name} [{obj.unit}]" if obj.unit else obj.name, xlabel, title)
+    return _save(fig, Path(out))
+
+
+def _shade_reasons(axes, coord: np.ndarray, batch) -> None:
+    """A band per run of infeasible designs, coloured by its reason (one legend entry per reason)."""
+    codes = ["" if ok else _reason_label(str(r)) for ok, r in zip(batch.feasible.astype(bool), batch.reason)]
     palette = ["tab:red", "tab:olive", "tab:purple", "tab:cyan", "tab:brown", "tab:pink", "tab:gray"]
     colors: dict[str, str] = {}
     for lo_, hi_, code in _spans(coord, codes):
         first = code not in colors
         color = colors.setdefault(code, palette[len(colors) % len(palette)])
-        for ax in (ax_pen, ax_raw):
+        for ax in axes:
             ax.axvspan(lo_, hi_, color=color, alpha=0.14, lw=0,
-                       label=f"infeasible: {code}" if first and ax is ax_raw else None)
+                       label=f"infeasible: {code}" if first and ax is axes[1] else None)
 
-    ax_pen.plot(coord, value, color="black", lw=1.6, label=f"penalised objective (slope {_fmt(study.objective.settings.slope)})")
+
+def _slice_lines(axes, coord: np.ndarray, batch, slope: float) -> None:
+    """The penalised value and f(B') above; the objective's own values (feasible solid, else dotted) in both."""
+    ax_pen, ax_raw = axes
+    feasible = batch.feasible.astype(bool)
+    ax_pen.plot(coord, batch.value, color="black", lw=1.6, label=f"penalised objective (slope {_fmt(slope)})")
     if np.isfinite(batch.border_value).any():
         ax_pen.plot(coord, np.where(feasible, np.nan, batch.border_value), color="tab:red", lw=1.0, ls="--",
                     label="f(B'), border value used")
+    raw = batch.raw_value
     raw_ok = np.where(feasible, raw, np.nan)
     raw_bad = np.where(~feasible & np.isfinite(raw), raw, np.nan)
-    for ax in (ax_pen, ax_raw):
+    for ax in axes:
         ax.plot(coord, raw_ok, color="tab:blue", lw=2.2, label="objective (feasible)" if ax is ax_raw else None)
         ax.plot(coord, raw_bad, color="tab:blue", lw=1.2, ls=":",
                 label="objective where the loops close but a test fails" if ax is ax_raw else None)
 
-    if parameter is None:
-        xlabel = "t, with X = G + t·(best − G)   (t = 0: G, t = 1: best design)"
-        marks = [(0.0, f_g, "G", "s"), (1.0, as_number(summary["best"].get("value")), "best", "*")]
-        direction = best - g
-        with np.errstate(invalid="ignore"):
-            t_b = (batch.border - g) @ direction / float(direction @ direction)
-        ok_b = np.isfinite(t_b) & np.isfinite(batch.border_value)
-        pts = np.unique(np.round(np.c_[t_b[ok_b], batch.border_value[ok_b]], 9), axis=0)
-        if pts.size:
-            for ax in (ax_pen, ax_raw):
-                ax.plot(pts[:, 0], pts[:, 1], ls="none", marker="D", ms=7, mfc="none", mec="tab:red", mew=1.6,
-                        label="B' (border found by bisection on [G, X])" if ax is ax_raw else None)
-    else:
-        j = study.names.index(parameter)
-        xlabel = f"{parameter} [{study.mechanism.units[parameter]}]   (other parameters at the best design)"
-        marks = [(best[j], as_number(summary["best"].get("value")), "best", "*")]
-        for bound in (study.lower[j], study.upper[j]):
-            for ax in (ax_pen, ax_raw):
-                ax.axvline(bound, color="0.4", lw=0.9, ls="-.", label="bounds" if bound == study.lower[j] and ax is ax_raw else None)
-    for ax in (ax_pen, ax_raw):
-        for xm, ym, name, marker in marks:
-            ax.plot([xm], [ym], ls="none", marker=marker, ms=11 if marker == "*" else 7, color="tab:green", mec="black",
-                    label=name if ax is ax_raw else None)
 
+def _border_points(axes, batch, g: np.ndarray, best: np.ndarray) -> None:
+    """The border points B' found along G → best, at their place t on the line."""
+    direction = best - g
+    with np.errstate(invalid="ignore"):
+        t_b = (batch.border - g) @ direction / float(direction @ direction)
+    ok_b = np.isfinite(t_b) & np.isfinite(batch.border_value)
+    pts = np.unique(np.round(np.c_[t_b[ok_b], batch.border_value[ok_b]], 9), axis=0)
+    if pts.size:
+        for ax in axes:
+            ax.plot(pts[:, 0], pts[:, 1], ls="none", marker="D", ms=7, mfc="none", mec="tab:red", mew=1.6,
+                    label="B' (border found by bisection on [G, X])" if ax is axes[1] else None)
+
+
+def _zoom_on_the_objective(ax, raw: np.ndarray, marked: list[float]) -> None:
+    """The lower panel's range: the objective's finite values and the marked ones, padded."""
     finite_raw = raw[np.isfinite(raw)]
-    if finite_raw.size:
-        lo_, hi_ = float(finite_raw.min()), float(finite_raw.max())
-        for _, ym, _, _ in marks:
-            if math.isfinite(ym):
-                lo_, hi_ = min(lo_, ym), max(hi_, ym)
-        pad = 0.08 * (hi_ - lo_) if hi_ > lo_ else max(abs(hi_) * 0.05, 1e-9)
-        ax_raw.set_ylim(lo_ - pad, hi_ + pad)
-    ylabel = f"{obj.name} [{unit}]" if unit else obj.name
+    if not finite_raw.size:
+        return
+    lo_, hi_ = float(finite_raw.min()), float(finite_raw.max())
+    for ym in marked:
+        if math.isfinite(ym):
+            lo_, hi_ = min(lo_, ym), max(hi_, ym)
+    pad = 0.08 * (hi_ - lo_) if hi_ > lo_ else max(abs(hi_) * 0.05, 1e-9)
+    ax.set_ylim(lo_ - pad, hi_ + pad)
+
+
+def _label_slice(fig, axes, ylabel: str, xlabel: str, title: str) -> None:
+    ax_pen, ax_raw = axes
     ax_pen.set_ylabel(f"penalised {ylabel}")
     ax_raw.set_ylabel(ylabel)
     ax_raw.set_xlabel(xlabel)
-    ax_pen.set_title(f"{summary.get('study')} ({label}): penalised objective "
-                     + ("along G → best" if parameter is None else f"along {parameter}")
-                     + f", {obj.name} {'maximised' if obj.sense == 'max' else 'minimised'}", fontsize="medium")
+    ax_pen.set_title(title, fontsize="medium")
     ax_raw.set_title("zoom on the objective's own values", fontsize="small")
-    for ax in (ax_pen, ax_raw):
+    for ax in axes:
         ax.grid(True, alpha=0.3)
     ax_pen.legend(fontsize="x-small", loc="best")
     ax_raw.legend(fontsize="x-small", loc="best", ncol=2)
     fig.tight_layout()
-    return _save(fig, Path(out))
 
 
 # -- all at once -------------------------------------------------------------------------
