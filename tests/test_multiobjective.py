@@ -356,6 +356,13 @@ def test_compare_ranks_multi_objective_runs_by_hypervolume(tmp_path):
     assert "hypervolume" in text
     for r in runs:  # each run's best value is its front's hypervolume
         assert json.dumps(r.summary["front"]["hypervolume"]) in text
+    # and by distance to the union of their fronts (test_front_distance.py checks the numbers);
+    # measured to its own front.csv, a run is at distance 0
+    union = {r["folder"]: r for r in records["runs"]}
+    assert all(union[str(r.folder)]["igd"] >= 0 and union[str(r.folder)]["front_size"] == r.summary["front"]["size"]
+               for r in runs)
+    own = compare([r.folder for r in runs], reference_front=runs[0].folder / "front.csv")
+    assert own.runs.set_index("folder").loc[str(runs[0].folder), ["igd", "igd_plus"]].tolist() == [0.0, 0.0]
 
 
 def test_the_report_shows_the_front_and_a_table_naming_each_of_its_points(tmp_path):
