@@ -51,13 +51,13 @@ def pymoo_cv(seed: int, budget: int, config: Path = CONFIG) -> float:
     from pymoo.operators.mutation.pm import PM
 
     from penalopt.pareto import hypervolume, non_dominated
-    from penalopt.strategies import conditioning_eps, violation
+    from penalopt.strategies import violation
 
     study = _study(seed, config)
     objective, o = study.objective, study.optimizer_options
     n, m = study.lower.size, objective.senses.size
     lower, upper = study.lower, study.upper
-    eps = conditioning_eps(study.mechanism)
+    eps = study.mechanism.eps_in_force()
     seen: list[np.ndarray] = []
 
     class Constrained(Problem):

@@ -154,7 +154,8 @@ class MultiPenalisedObjective(PenalisedObjective):
         if bad.size:
             g = self.reference
             finite_x = np.where(np.isfinite(x[bad]), x[bad], g)  # a NaN coordinate is measured as if at G
-            t, _, steps, cheap = self._bisect(finite_x, float(f_g[0]), res.margin[bad], res.fail_index[bad])
+            found = self.find_border(finite_x, float(f_g[0]), res.margin[bad], res.fail_index[bad])
+            t, steps, cheap = found.lo, found.steps, found.margin_calls
             delta = finite_x - g
             b = np.clip(g + t[:, None] * delta, self.lower, self.upper)  # B', as the search computed it
             fb = np.tile(f_g, (bad.size, 1))

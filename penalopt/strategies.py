@@ -5,8 +5,8 @@ design constraints) and hands the infeasible rows to a strategy:
 
 ``border`` (default)
     The method's border penalty: f(B') ± s·d past the border point B' on
-    [G, X], or the discontinuous extension ``bound`` ± s·d (section 3). It
-    lives in penalty.py, next to the bisection it needs.
+    [G, X] (eq. 24), B' found by the border search (border.py), or the
+    discontinuous extension ``bound`` ± s·d (section 3.2).
 ``death``
     A constant no better than any feasible value: ``bound`` if given, else
     ±inf (the cost +inf), which only rank-based optimisers accept. What most
@@ -42,19 +42,11 @@ from typing import TYPE_CHECKING, ClassVar
 import numpy as np
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .mechanisms.base import Mechanism, MechanismResult
+    from .mechanisms.base import MechanismResult
+    from .penalty import EvaluationBatch, PenalisedObjective, PenaltySettings
 
 STRATEGY_NAMES = ("border", "death", "static", "deb")
 _BIG = np.finfo(float).max
-
-
-def conditioning_eps(mechanism: "Mechanism") -> float:
-    """The ε the mechanism's conditioning c is tested against: the one of penalty.conditioning
-    on the loop-closure protocol, else the mechanism's first threshold (Hunt: det)."""
-    in_force = getattr(mechanism, "eps_in_force", None)
-    if in_force is not None:
-        return float(in_force())
-    return float(mechanism.eps[mechanism.thresholds[0].name]) if mechanism.thresholds else np.nan
 
 
 def violation(designs: np.ndarray, feasible: np.ndarray, conditioning: np.ndarray, lower: np.ndarray,
@@ -74,60 +66,95 @@ def violation(designs: np.ndarray, feasible: np.ndarray, conditioning: np.ndarra
 
 @dataclass(frozen=True)
 class Strategy:
-    """Values of the infeasible rows ``bad`` of a batch, written into ``value`` and ``distance``."""
+    """What the infeasible rows ``bad`` of an assessed batch are worth, written into the batch
+    (its value, and its distance, border and call counts where the strategy has them)."""
 
     name: ClassVar[str]
     slope: float
     bound: float | None
     sense: float  # +1 minimised objective, −1 maximised
 
-    def penalise(self, designs: np.ndarray, result: "MechanismResult", bad: np.ndarray, lower: np.ndarray,
-                 upper: np.ndarray, eps: float, value: np.ndarray, distance: np.ndarray) -> None:
+    @classmethod
+    def from_settings(cls, settings: "PenaltySettings", sense: float) -> "Strategy":
+        return cls(slope=settings.slope, bound=settings.bound, sense=sense)
+
+    def penalise(self, objective: "PenalisedObjective", designs: np.ndarray, result: "MechanismResult",
+                 bad: np.ndarray, batch: "EvaluationBatch") -> None:
         raise NotImplementedError  # pragma: no cover
 
     @staticmethod
-    def _violation(designs, result, bad, lower, upper, eps) -> np.ndarray:
-        return violation(designs[bad], result.feasible[bad], result.conditioning[bad], lower, upper, eps)
+    def _violation(objective, designs, result, bad) -> np.ndarray:
+        return violation(designs[bad], result.feasible[bad], result.conditioning[bad], objective.lower,
+                         objective.upper, objective.mechanism.eps_in_force())
 
     def _worst(self) -> float:
         return self.bound if self.bound is not None else self.sense * np.inf
 
 
+@dataclass(frozen=True)
+class Border(Strategy):
+    """The method's border penalty: f(B') ± s·d, d = |X − B'| (eq. 24), or bound ± s·d, d = |X − G|
+    (the discontinuous extension, section 3.2: no search)."""
+
+    name = "border"
+    extension: str = "linear"
+
+    @classmethod
+    def from_settings(cls, settings: "PenaltySettings", sense: float) -> "Border":
+        return cls(slope=settings.slope, bound=settings.bound, sense=sense, extension=settings.extension)
+
+    def penalise(self, objective, designs, result, bad, batch) -> None:
+        g = objective.reference
+        f_g = objective.reference_value()
+        x = np.where(np.isfinite(designs[bad]), designs[bad], g)  # a NaN coordinate is measured as if at G
+        if self.extension == "discontinuous":
+            d = objective.metric(x - g)
+            batch.value[bad] = np.clip(self.bound + self.sense * self.slope * d, -_BIG, _BIG)
+            batch.distance[bad] = d
+            return
+        b = objective.find_border(x, f_g, result.margin[bad], result.fail_index[bad])
+        d = (1.0 - b.lo) * b.length
+        batch.border[bad] = np.clip(b.border(), objective.lower, objective.upper)
+        batch.border_value[bad] = b.value
+        batch.distance[bad] = d
+        batch.value[bad] = np.clip(b.value + self.sense * self.slope * d, -_BIG, _BIG)  # finite, even for X near 1e308
+        batch.model_calls[bad] += b.steps
+        batch.margin_calls[bad] = b.margin_calls
+
+
 class Death(Strategy):
     name = "death"
 
-    def penalise(self, designs, result, bad, lower, upper, eps, value, distance) -> None:
-        value[bad] = self._worst()
+    def penalise(self, objective, designs, result, bad, batch) -> None:
+        batch.value[bad] = self._worst()
 
 
 class Static(Strategy):
     name = "static"
 
-    def penalise(self, designs, result, bad, lower, upper, eps, value, distance) -> None:
-        v = self._violation(designs, result, bad, lower, upper, eps)
+    def penalise(self, objective, designs, result, bad, batch) -> None:
+        v = self._violation(objective, designs, result, bad)
         raw = result.raw_value[bad]
         base = np.where(np.isfinite(raw), raw, self._worst())
-        value[bad] = np.clip(base + self.sense * self.slope * v, -_BIG, _BIG)
-        distance[bad] = v  # the violation, in the distance column
+        batch.value[bad] = np.clip(base + self.sense * self.slope * v, -_BIG, _BIG)
+        batch.distance[bad] = v  # the violation, in the distance column
 
 
 class Deb(Strategy):
     name = "deb"
 
-    def penalise(self, designs, result, bad, lower, upper, eps, value, distance) -> None:
-        v = self._violation(designs, result, bad, lower, upper, eps)
-        value[bad] = np.clip(self._worst() + self.sense * v, -_BIG, _BIG)
-        distance[bad] = v
+    def penalise(self, objective, designs, result, bad, batch) -> None:
+        v = self._violation(objective, designs, result, bad)
+        batch.value[bad] = np.clip(self._worst() + self.sense * v, -_BIG, _BIG)
+        batch.distance[bad] = v
 
 
-STRATEGIES: dict[str, type[Strategy]] = {cls.name: cls for cls in (Death, Static, Deb)}
+STRATEGIES: dict[str, type[Strategy]] = {cls.name: cls for cls in (Border, Death, Static, Deb)}
 
 
-def make_strategy(name: str, *, slope: float, bound: float | None, sense: float) -> Strategy | None:
-    """The strategy object, or None for the border penalty (penalty.py's own)."""
-    if name == "border":
-        return None
-    return STRATEGIES[name](slope=slope, bound=bound, sense=sense)
+def make_strategy(settings: "PenaltySettings", sense: float) -> Strategy:
+    """The strategy ``settings.strategy`` names (penalty.strategy)."""
+    return STRATEGIES[settings.strategy].from_settings(settings, sense)
 
 
 def needs_bound(name: str) -> bool:

@@ -11,7 +11,8 @@ from conftest import HUNT_G, HUNT_LOWER, HUNT_UPPER
 from penalopt.mechanisms import AssemblySettings, HuntPlatform
 from penalopt.mechanisms.base import MechanismResult
 from penalopt.mechanisms.hunt_kernel import margin_designs
-from penalopt.penalty import PenalisedObjective, PenaltySettings, margin_root
+from penalopt.bracket import margin_root
+from penalopt.penalty import PenalisedObjective, PenaltySettings
 
 SETTINGS = AssemblySettings(eps={"det": 1e-3})
 

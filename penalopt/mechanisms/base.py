@@ -286,6 +286,12 @@ class Mechanism:
         bisection's tests), and a mechanism may skip the objective's cost."""
         raise NotImplementedError
 
+    def eps_in_force(self) -> float:
+        """The ε the conditioning c of ``evaluate`` is tested against (the constraint strategies'
+        violation reads it): the first threshold's (Hunt: det), NaN without thresholds. The
+        loop-closure and engine protocols override it with the one of penalty.conditioning."""
+        return float(self.eps[self.thresholds[0].name]) if self.thresholds else np.nan
+
     def resolved_options(self) -> dict[str, Any]:
         """The mechanism options after defaults, as written to summary.json."""
         return dict(self.options)
