@@ -21,6 +21,7 @@ both run (run.py hands the GA's figures here).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import statistics
 import time
@@ -257,8 +258,8 @@ def ga_border_run(generations: int, cheap: bool) -> dict:
             return inner(designs, at=at)
 
         mech.margin = counted
-    else:
-        mech.margin = None
+    else:  # the capability switched off on this instance: the search no longer asks the margin
+        mech.capabilities = dataclasses.replace(mech.capabilities, margin=False, margin_at=False)
     check_reference(study)
     t0 = time.perf_counter()
     result = run_study(study, None, write=False)

@@ -35,6 +35,12 @@ def register(app: typer.Typer, fail: Callable[[str], None]) -> None:
             typer.echo(_text(e))
 
 
+_CAPABILITY_TEXT = {"probe": "probe (evaluate tests a named configuration first)",
+                    "margin": "margin (a cheap margin for the border search)",
+                    "margin_at": "margin per configuration (margin(designs, at=…))",
+                    "drawing": "drawing", "compiled": "compiled"}
+
+
 def _text(e: dict) -> str:
     if "error" in e:
         return f"{e['name']}  ({e['origin']})\n  cannot be loaded: {e['error']}\n"
@@ -51,5 +57,6 @@ def _text(e: dict) -> str:
             desc = f"  {o['description']}" if o["description"] else ""
             lines.append(f"    {o['name']}: {o['type']} = {o['default']!r}{desc}")
     lines.append(f"  runs: {e['runs']}")
+    lines.append("  capabilities: " + (", ".join(_CAPABILITY_TEXT.get(c, c) for c in e["capabilities"]) or "none"))
     lines.append(f"  design drawing: {'yes' if e['draws'] else 'no'}")
     return "\n".join(lines) + "\n"

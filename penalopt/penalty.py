@@ -23,7 +23,6 @@ mechanism call per step) and returns the records.
 
 from __future__ import annotations
 
-import inspect
 from dataclasses import dataclass
 from typing import Literal
 
@@ -161,7 +160,7 @@ class PenalisedObjective:
 
     def _safe_evaluate(self, designs: np.ndarray, need_value: bool = True, probe: np.ndarray | None = None,
                        contain_plugin_faults: bool = True) -> MechanismResult:
-        extra = {"probe": probe} if probe is not None and self.mechanism.accepts_probe else {}
+        extra = {"probe": probe} if probe is not None and self.mechanism.capabilities.probe else {}
         try:
             res = self.mechanism.evaluate(designs, need_value=need_value, **extra)
         except _CONTAINED as exc:
@@ -224,10 +223,9 @@ class PenalisedObjective:
         # a moved G: its margin is not known (the midpoint until lo moves)
         b = Bracket.on_rays(g, delta, self.metric(delta), self.settings.bisection_tol, f_g,
                             self._reference_margin if known else np.nan, margin_x, fail_x)
+        caps = self.mechanism.capabilities
         rounds = 2 * self.settings.max_bisections
-        has_margin = callable(getattr(self.mechanism, "margin", None))
-        takes_at = has_margin and "at" in inspect.signature(self.mechanism.margin).parameters
-        cheap = PerConfigurationMargin(rounds) if takes_at else CheapMargin(rounds) if has_margin else None
+        cheap = PerConfigurationMargin(rounds) if caps.margin_at else CheapMargin(rounds) if caps.margin else None
         return search(self, b, cheap, RegulaFalsi, self.settings.max_bisections)
 
     def safe_margin(self, designs: np.ndarray, at: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:

@@ -145,7 +145,7 @@ def plot_design(folder: str | Path, out: str | Path, *, label: str | None = None
     feasible = bool((summary.get("best") or {}).get("feasible", True))
     titles = [f"G (reference): {obj.name} = {_fmt(values[0])} {obj.unit}",
               f"best of {label}: {obj.name} = {_fmt(values[1])} {obj.unit}" + ("" if feasible else " (infeasible)")]
-    if study.mechanism.draw is None:
+    if not study.mechanism.capabilities.drawing:
         raise NoDrawing(f"{folder}: the {study.mechanism.name} mechanism has no design drawing (it defines no draw())")
     fig = figure(13.0, 7.6)
     study.mechanism.draw(fig, [g, best], titles, positions=positions)

@@ -115,6 +115,9 @@ class Registry(Mapping[str, type]):
         if getattr(cls, "name", None) != name:
             raise ValueError(f"{self._declared[name]} is declared as {self.kind} {name!r} "
                              f"but is named {getattr(cls, 'name', None)!r}")
+        problems = self._check(cls) if self._check else []
+        if problems:  # a built-in class that fails its registry's check is a bug of penalopt
+            raise TypeError(f"built-in {self.kind} {name!r} ({self._declared[name]}): " + "; ".join(problems))
         self._classes.setdefault(name, cls)  # importing the module may have registered it already
         return self._classes[name]
 

@@ -9,7 +9,7 @@ import pytest
 
 from conftest import HUNT_G, HUNT_LOWER, HUNT_UPPER
 from penalopt.mechanisms import AssemblySettings, HuntPlatform
-from penalopt.mechanisms.base import MechanismResult
+from penalopt.mechanisms.base import Capabilities, MechanismResult
 from penalopt.mechanisms.hunt_kernel import margin_designs
 from penalopt.bracket import margin_root
 from penalopt.penalty import PenalisedObjective, PenaltySettings
@@ -40,7 +40,7 @@ class CountingMargin(HuntPlatform):
 class WithoutMargin(HuntPlatform):
     """The same model with its margin and probe hidden: the penalty falls back on halving."""
 
-    accepts_probe = False
+    capabilities = Capabilities(drawing=True)
     margin = None
 
     def evaluate(self, designs, need_value=True):
@@ -52,6 +52,7 @@ class WithoutCheapMargin(HuntPlatform):
     """The same model without its cheap margin: regula falsi on the model's own margin (the
     search of mechanisms that report a margin from ``evaluate`` only)."""
 
+    capabilities = Capabilities(probe=True, drawing=True)
     margin = None
 
 
@@ -76,6 +77,8 @@ class LyingMargin(HuntPlatform):
 
 class LyingMarginAllPoses(LyingMargin):
     """A lying margin that can only be asked of all poses at once: the root is found on it alone."""
+
+    capabilities = Capabilities(probe=True, margin=True, drawing=True)
 
     def margin(self, designs):
         return super().margin(designs)

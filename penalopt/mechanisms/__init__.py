@@ -7,8 +7,8 @@ their kernels) are imported when a study first uses one, not when the registry i
 from __future__ import annotations
 
 from ..registry import BUILT_IN, Registry
-from .base import (AssemblySettings, Mechanism, MechanismContractError, MechanismOptions, MechanismResult, Objective,
-                   Parameter, PluginFault, Threshold, describe_reason, reason_code)
+from .base import (AssemblySettings, Capabilities, Mechanism, MechanismContractError, MechanismOptions, MechanismResult,
+                   Objective, Parameter, PluginFault, Threshold, capability_problems, describe_reason, reason_code)
 from .loop import Closure, LoopMechanism
 
 
@@ -37,7 +37,7 @@ def check_mechanism(cls: type) -> list[str]:
     for name, o in (getattr(cls, "objectives", {}) or {}).items():
         if not isinstance(o, Objective) or o.name != name or o.sense not in ("min", "max"):
             problems.append(f"objective {name!r} must be Objective({name!r}, 'min' or 'max', unit)")
-    return problems
+    return problems + capability_problems(cls)
 
 
 MECHANISMS = Registry("mechanism", "penalopt.mechanisms", check=check_mechanism)
@@ -74,7 +74,9 @@ def describe(cls: type[Mechanism]) -> dict:
                        for t in cls.thresholds],
         "conditionings": list(cls.conditionings),
         "options": options,
-        "draws": cls.draw is not None,
+        # what it offers beyond evaluate (Capabilities), and "compiled" where it runs compiled
+        "capabilities": cls.capabilities.names() + (["compiled"] if cls.runs == "compiled" else []),
+        "draws": cls.capabilities.drawing,
     }
 
 
@@ -95,6 +97,7 @@ __all__ = [
     "describe",
     "MECHANISMS",
     "AssemblySettings",
+    "Capabilities",
     "Closure",
     "LoopMechanism",
     "Mechanism",

@@ -7,14 +7,17 @@ conditioned J_v is there, whether its own design constraints hold, and the
 objective's value where all of that is true.
 
 Each mechanism owns what is its own: its options (a pydantic model, unknown keys
-refused), the texts of its reason codes, and an optional drawing of a design.
+refused), the texts of its reason codes, and what it offers beyond ``evaluate``
+(a probe, a cheap margin, a drawing), declared once in its ``capabilities`` and
+checked against its methods when the class is loaded.
 Most mechanisms do not subclass this directly but ``LoopMechanism``
 (``penalopt.mechanisms.loop``), which closes the loops for them.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import inspect
+from dataclasses import dataclass, field, fields
 from typing import Any, ClassVar, Literal
 
 import numpy as np
@@ -121,7 +124,7 @@ class MechanismResult:
     conditioning: np.ndarray  # smallest conditioning measure met (the ε-tested quantity)
     # optional, for the penalty's border search: a continuous measure of feasibility, ≥ 0 where
     # feasible and < 0 where not (NaN where the mechanism has none), and the configuration that
-    # failed (−1: none or unknown), which a mechanism with ``accepts_probe`` can test first next time
+    # failed (−1: none or unknown), which a mechanism with Capabilities.probe can test first next time
     margin: np.ndarray | None = None
     fail_index: np.ndarray | None = None
 
@@ -152,6 +155,70 @@ class AssemblySettings:
     nr_tol: float = 1e-10
     eps: dict[str, float] = field(default_factory=dict)
     conditioning: Conditioning = "partitioned"
+
+
+@dataclass(frozen=True)
+class Capabilities:
+    """What a mechanism offers beyond ``evaluate``, declared once on its class (``capabilities``)
+    and checked against the methods it defines when the class is loaded (``capability_problems``);
+    penalopt then reads the declaration and never looks for the methods. Whether it runs
+    compiled is its ``runs``."""
+
+    # evaluate(designs, need_value, probe=…): with only feasibility asked, configuration probe[i]
+    # (−1: none) is tested first
+    probe: bool = False
+    # margin(designs) -> (margin (n,), configuration (n,)): the margin evaluate reports, from a
+    # cheaper computation, and the configuration where it is least (the border search's cheap phase)
+    margin: bool = False
+    # margin(designs, at=…): the margin of configuration at[i] alone (−1: all of them)
+    margin_at: bool = False
+    drawing: bool = False  # draw(fig, designs, titles): each design on a panel of a matplotlib Figure
+
+    def names(self) -> list[str]:
+        return [f.name for f in fields(self) if getattr(self, f.name)]
+
+
+# the method each capability stands for, as the load check names it
+_CAPABILITY_METHODS = {"probe": "evaluate(designs, need_value, probe=…)", "margin": "margin(designs)",
+                       "margin_at": "margin(designs, at=…)", "drawing": "draw(fig, designs, titles)"}
+
+
+def _takes(fn, name: str) -> bool | None:
+    """Whether ``fn`` takes the keyword ``name`` (None: cannot tell, a **kwargs or no signature)."""
+    try:
+        params = inspect.signature(fn).parameters
+    except (TypeError, ValueError):
+        return None
+    if name in params:
+        return True
+    return None if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()) else False
+
+
+def capability_problems(cls: type) -> list[str]:
+    """Where a mechanism class's ``capabilities`` and its methods disagree (empty: they agree).
+    Run when the class is loaded, never while it evaluates."""
+    caps = cls.capabilities
+    if not isinstance(caps, Capabilities):
+        return [f"capabilities must be a penalopt.mechanisms.Capabilities, not {type(caps).__name__}"]
+    problems = []
+    if any("accepts_probe" in vars(k) for k in cls.__mro__):
+        problems.append("accepts_probe is replaced by capabilities = Capabilities(probe=True, …)")
+    margin = getattr(cls, "margin", None)  # the load check looks; the evaluation reads the declaration
+    has = {"probe": _takes(cls.evaluate, "probe"), "margin": callable(margin),
+           "margin_at": _takes(margin, "at") if callable(margin) else False,
+           "drawing": callable(getattr(cls, "draw", None))}
+    for name, offered in has.items():
+        if getattr(caps, name) and offered is False:
+            problems.append(f"capabilities.{name} is declared but it has no {_CAPABILITY_METHODS[name]}")
+        elif offered and not getattr(caps, name):
+            problems.append(f"it defines {_CAPABILITY_METHODS[name]} but does not declare it "
+                            f"(capabilities = Capabilities({name}=True, …))")
+    if caps.margin_at and not caps.margin:
+        problems.append("capabilities.margin_at needs capabilities.margin")
+    return problems
+
+
+_CHECKED: set[type] = set()  # the classes whose capabilities passed capability_problems
 
 
 # Reason codes every mechanism may give (the penalty adds the bound codes). A
@@ -188,9 +255,7 @@ class Mechanism:
     # "numpy" (the loop-closure protocol), "compiled" (a numba kernel or the engine)
     runs: ClassVar[str] = "python"
     protocol: ClassVar[str] = "custom"  # "loop" (LoopMechanism), "engine" (EngineMechanism) or its own evaluate
-    # True: evaluate() takes ``probe`` (one configuration index per design, −1 for none) and,
-    # when only feasibility is asked, tests that configuration first
-    accepts_probe: ClassVar[bool] = False
+    capabilities: ClassVar[Capabilities] = Capabilities()  # probe, margin, margin_at, drawing (see Capabilities)
     path_options: ClassVar[tuple[str, ...]] = ()  # options naming files, read relative to the study file
 
     def __init_subclass__(cls, **kwargs):
@@ -207,6 +272,12 @@ class Mechanism:
             cls.Options = create_model(f"{cls.__name__}Options", __base__=MechanismOptions, **fields)
 
     def __init__(self, objective: str, settings: AssemblySettings, options: dict[str, Any] | None = None):
+        cls = type(self)
+        if cls not in _CHECKED:  # a class not loaded through the registry is checked here, once
+            problems = capability_problems(cls)
+            if problems:
+                raise MechanismContractError(f"{cls.__name__}: " + "; ".join(problems))
+            _CHECKED.add(cls)
         if objective not in self.objectives:
             raise KeyError(objective)
         self.objective = self.objectives[objective]
@@ -301,16 +372,12 @@ class Mechanism:
         """The text of a reason "code@where" (codes this mechanism or every mechanism gives)."""
         return describe_reason(reason, cls.reasons)
 
-    # Optional: ``margin(designs) -> (margin, index)``, the continuous margin ``evaluate`` reports
-    # (≥ 0 feasible, < 0 not), from a cheaper computation than ``evaluate``, and the configuration
-    # where it is least (−1: unknown), for the border search (penalty.py, docs/protocol.md). Its
-    # sign must be feasibility wherever the model's own test agrees with it; the search verifies
-    # its answer with ``evaluate`` and falls back on model calls where they disagree.
-    margin = None
-
-    # Optional: ``draw(fig, designs, titles)`` draws each design of the list on the
-    # matplotlib Figure ``fig`` (one panel each); a mechanism without it gets no design figure.
-    draw = None
+    # Optional, each declared in ``capabilities`` (Capabilities): ``margin(designs[, at=…])``, the
+    # continuous margin ``evaluate`` reports (≥ 0 feasible, < 0 not) from a cheaper computation,
+    # and the configuration where it is least (−1: unknown), for the border search (border.py,
+    # docs/protocol.md): its sign must be feasibility wherever the model's own test agrees with
+    # it, and the search verifies its answer with ``evaluate``; ``draw(fig, designs, titles)``,
+    # each design of the list on the matplotlib Figure ``fig`` (one panel each).
 
 
 def reason_code(reason: str) -> str:

@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit
 from pydantic import Field, field_validator
 
-from .base import MechanismOptions, Objective, Parameter, Threshold
+from .base import Capabilities, MechanismOptions, Objective, Parameter, Threshold
 from .loop import Closure, LoopMechanism
 
 SQRT3 = np.sqrt(3.0)
@@ -50,6 +50,7 @@ class EjectorOptions(MechanismOptions):
 class PlanarEjector(LoopMechanism):
     name = "ejector"
     runs = "compiled"  # its numba kernel; mechanism.options.kernel: numpy is the reference path
+    capabilities = Capabilities(drawing=True)
     description = "planar ball ejector (slider-crank), section 4 of the method"
     parameters = (
         Parameter("x", "cm", "horizontal coordinate of the arm pivot P (eq. 15 sign convention)"),

@@ -19,7 +19,8 @@ from pydantic import Field
 
 from ..assembly import newton_raphson
 
-from .base import AssemblySettings, Mechanism, MechanismOptions, MechanismResult, Objective, Parameter, Threshold
+from .base import (AssemblySettings, Capabilities, Mechanism, MechanismOptions, MechanismResult, Objective, Parameter,
+                   Threshold)
 
 PAIR_ANGLES_DEG = (0.0, 120.0, 240.0)
 _KERNEL_LOCK = threading.Lock()
@@ -178,7 +179,7 @@ class HuntPlatform(Mechanism):
                       "psi": (5.0, 50.0), "LC": (1e-10, 1.0)}
     default_reference = {"zc": 300.0, "LI": 200.0, "LS": 200.0, "RB": 100.0, "RP": 100.0, "H": 50.0,
                          "alpha": 10.0, "beta": 10.0, "psi": 10.0, "LC": 1e-2}
-    accepts_probe = True
+    capabilities = Capabilities(probe=True, margin=True, margin_at=True, drawing=True)
 
     def __init__(self, objective: str, settings: AssemblySettings, options: dict[str, Any] | None = None):
         super().__init__(objective, settings, options)

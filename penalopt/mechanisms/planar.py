@@ -49,7 +49,7 @@ from typing import Any, Literal, Union
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from .base import MechanismOptionError, MechanismOptions, Objective, Parameter, Threshold
+from .base import Capabilities, MechanismOptionError, MechanismOptions, Objective, Parameter, Threshold
 from .loop import Closure, LoopMechanism
 
 Number = Union[float, str]
@@ -459,6 +459,7 @@ def _perp(v):
 class PlanarLinkage(LoopMechanism):
     name = "planar"
     runs = "compiled"  # planar_kernel.py; mechanism.options.kernel: numpy is the reference path
+    capabilities = Capabilities(drawing=True)
     description = "a planar linkage built from its description (ground, cranks, revolute joints, sliders, links)"
     parameters = ()  # named by the description: see parameters_for
     objectives = {
