@@ -43,7 +43,6 @@ import numpy as np
 
 if TYPE_CHECKING:  # pragma: no cover
     from .mechanisms.base import MechanismResult
-    from .penalty import EvaluationBatch, PenalisedObjective, PenaltySettings
 
 STRATEGY_NAMES = ("border", "death", "static", "deb")
 _BIG = np.finfo(float).max
@@ -67,7 +66,12 @@ def violation(designs: np.ndarray, feasible: np.ndarray, conditioning: np.ndarra
 @dataclass(frozen=True)
 class Strategy:
     """What the infeasible rows ``bad`` of an assessed batch are worth, written into the batch
-    (its value, and its distance, border and call counts where the strategy has them)."""
+    (its value, and its distance, border and call counts where the strategy has them).
+
+    ``objective`` is the PenalisedObjective (its bounds, G, mechanism and border search),
+    ``batch`` the EvaluationBatch it is assembling, ``settings`` its PenaltySettings (penalty.py,
+    which imports this module).
+    """
 
     name: ClassVar[str]
     slope: float
@@ -75,11 +79,10 @@ class Strategy:
     sense: float  # +1 minimised objective, −1 maximised
 
     @classmethod
-    def from_settings(cls, settings: "PenaltySettings", sense: float) -> "Strategy":
+    def from_settings(cls, settings, sense: float) -> "Strategy":
         return cls(slope=settings.slope, bound=settings.bound, sense=sense)
 
-    def penalise(self, objective: "PenalisedObjective", designs: np.ndarray, result: "MechanismResult",
-                 bad: np.ndarray, batch: "EvaluationBatch") -> None:
+    def penalise(self, objective, designs: np.ndarray, result: "MechanismResult", bad: np.ndarray, batch) -> None:
         raise NotImplementedError  # pragma: no cover
 
     @staticmethod
@@ -100,7 +103,7 @@ class Border(Strategy):
     extension: str = "linear"
 
     @classmethod
-    def from_settings(cls, settings: "PenaltySettings", sense: float) -> "Border":
+    def from_settings(cls, settings, sense: float) -> "Border":
         return cls(slope=settings.slope, bound=settings.bound, sense=sense, extension=settings.extension)
 
     def penalise(self, objective, designs, result, bad, batch) -> None:
@@ -152,7 +155,7 @@ class Deb(Strategy):
 STRATEGIES: dict[str, type[Strategy]] = {cls.name: cls for cls in (Border, Death, Static, Deb)}
 
 
-def make_strategy(settings: "PenaltySettings", sense: float) -> Strategy:
+def make_strategy(settings, sense: float) -> Strategy:
     """The strategy ``settings.strategy`` names (penalty.strategy)."""
     return STRATEGIES[settings.strategy].from_settings(settings, sense)
 
