@@ -32,7 +32,8 @@ import numpy as np
 from .mechanisms.base import Mechanism, MechanismResult, Objective
 from .optimizers.base import Problem
 from .pareto import hypervolume
-from .penalty import EvaluationBatch, PenalisedObjective, PenaltySettings, _BIG
+from .penalty import PenalisedObjective, PenaltySettings, _BIG
+from .records import EvaluationBatch
 from .atomic import atomic_write_text
 from .journal import Journal
 from .schema import FRONT, HISTORY_COLUMNS, fmt_cell, multi_evaluation_spec
@@ -156,7 +157,8 @@ class MultiPenalisedObjective(PenalisedObjective):
         if bad.size:
             g = self.reference
             finite_x = np.where(np.isfinite(x[bad]), x[bad], g)  # a NaN coordinate is measured as if at G
-            t, _, steps, cheap = self._bisect(finite_x, float(f_g[0]), res.margin[bad], res.fail_index[bad])
+            found = self.find_border(finite_x, float(f_g[0]), res.margin[bad], res.fail_index[bad])
+            t, steps, cheap = found.lo, found.steps, found.margin_calls
             delta = finite_x - g
             b = np.clip(g + t[:, None] * delta, self.lower, self.upper)  # B', as the search computed it
             fb = np.tile(f_g, (bad.size, 1))

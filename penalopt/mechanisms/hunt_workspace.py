@@ -26,6 +26,7 @@ from pydantic import Field
 
 from ..engine.build import jit
 from ..engine.workspace import Grid, WorkspaceMechanism, WorkspaceOptions
+from .base import Capabilities
 from .hunt import HuntPlatform
 
 DEG = math.pi / 180.0
@@ -57,6 +58,7 @@ class HuntWorkspace(WorkspaceMechanism):
     Options = HuntWorkspaceOptions
     default_bounds = HuntPlatform.default_bounds
     default_reference = HuntPlatform.default_reference
+    capabilities = Capabilities(drawing=True)
 
     def pose_scales(self):
         return np.ones(6)

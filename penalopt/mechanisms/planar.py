@@ -52,7 +52,7 @@ from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, field_validator,
 from ..engine.mechanism import EngineMechanism
 from . import planar_kernel as pk
 from . import planar_kinematics as kin
-from .base import MechanismOptionError, MechanismOptions, MechanismResult, Objective, Parameter, Threshold
+from .base import Capabilities, MechanismOptionError, MechanismOptions, MechanismResult, Objective, Parameter, Threshold
 from .loop import Closure, LoopMechanism
 
 Number = Union[float, str]
@@ -534,6 +534,7 @@ class PlanarLinkage(LoopMechanism):
     # class's own loop-closure protocol, the reference path
     runs = "compiled"
     protocol = "engine"
+    capabilities = Capabilities(drawing=True)
     description = "a planar linkage built from its description (ground, cranks, revolute joints, sliders, links)"
     parameters = ()  # named by the description: see parameters_for
     objectives = {
