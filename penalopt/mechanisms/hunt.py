@@ -134,6 +134,15 @@ def leg_geometry(designs: np.ndarray) -> LegGeometry:
     return LegGeometry(pivot, e, u_hat, w_hat, pj)
 
 
+def envelope_radius(designs: np.ndarray) -> np.ndarray:
+    """√(RB² + (H/2)²) + LI + LS (mm): every pivot is √(RB² + (H/2)²) from the base centre, every crank
+    tip within LI of its pivot, every platform joint LS from its crank tip, so the sphere of this radius
+    about the base centre holds the legs and the platform (the hull of its joints) in every pose."""
+    designs = np.atleast_2d(designs)
+    li, ls, rb, hh = designs[:, 1], designs[:, 2], designs[:, 3], designs[:, 5]
+    return np.hypot(rb, hh / 2.0) + li + ls
+
+
 class HuntOptions(MechanismOptions):
     cube_side_mm: float = Field(60.0, ge=0, description="side of the workspace cube the GDI averages over")
     grid: int = Field(5, ge=1, description="positions per cube edge (grid³ positions)")
@@ -162,6 +171,8 @@ class HuntPlatform(Mechanism):
     )
     objectives = {
         "gdi": Objective("gdi", "max", "%", "Global Dexterity Index: mean of 1/κ over the workspace (eq. 26)"),
+        "envelope": Objective("envelope", "min", "mm", "radius of the sphere about the base centre that holds the "
+                              "robot in every pose: √(RB² + (H/2)²) + LI + LS"),
     }
     thresholds = (
         Threshold(
@@ -304,6 +315,15 @@ class HuntPlatform(Mechanism):
         """``probe``: a pose per design (−1: none) tested first when only feasibility is asked
         (the compiled kernel only; the numpy path ignores it, which changes no answer)."""
         designs = np.atleast_2d(np.asarray(designs, dtype=float))
+        if self.objective.name == "envelope":  # the size: feasible as for the GDI (same poses, same tests)
+            out = self._evaluate_gdi(designs, False, probe)
+            size = envelope_radius(designs)  # defined whether the loops close or not: the raw value everywhere
+            out.raw_value = size
+            out.value = np.where(out.feasible, size, np.nan)
+            return out
+        return self._evaluate_gdi(designs, need_value, probe)
+
+    def _evaluate_gdi(self, designs: np.ndarray, need_value: bool, probe: np.ndarray | None) -> MechanismResult:
         n = designs.shape[0]
         if self.options["kernel"] == "compiled":
             return self._evaluate_compiled(designs, need_value, probe)
