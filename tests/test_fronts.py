@@ -94,8 +94,8 @@ def test_the_closed_form_four_bar_gives_the_mechanisms_values_on_random_crank_ro
 
 
 def _epsilon_constraint(start: np.ndarray, level: float, lower: np.ndarray, upper: np.ndarray) -> float:
-    """min path error s.t. worst |90° − μ| ≤ level on the closed form, Nelder–Mead from ``start`` (two
-    restarts), every infeasible, out-of-box or constraint-breaking design at +inf."""
+    """min path error s.t. worst |90° − μ| ≤ level on the closed form, Nelder–Mead from ``start`` and once
+    more from its result, every infeasible, out-of-box or constraint-breaking design at +inf."""
     from scipy.optimize import minimize
 
     def cost(x):
@@ -122,6 +122,7 @@ NEAR_G = {"r1": (3.5, 4.5), "r2": (0.5, 1.5), "r3": (3.0, 4.0), "r4": (2.5, 3.5)
           "rcy": (0.5, 1.5), "theta0": (0.0, 20.0), "x0": (-0.5, 0.5), "y0": (-0.5, 0.5)}
 
 
+@pytest.mark.slow
 def test_the_four_bar_front_is_feasible_in_the_closed_form_and_near_its_epsilon_constraint_optima(tmp_path):
     """configs/fourbar-front.yaml near G, 1500 evaluations (the ends polished): every front design is a
     feasible crank-rocker of the test's own model with the values front.csv gives, no two dominate each
@@ -142,8 +143,8 @@ def test_the_four_bar_front_is_feasible_in_the_closed_form_and_near_its_epsilon_
         level = float(np.quantile(F[:, 1], q))
         meet = np.flatnonzero(F[:, 1] <= level)
         t_star = _epsilon_constraint(X[meet[np.argmin(F[meet, 0])]], level, study.lower, study.upper)
-        # the relative ε-indicator at (t*, level), as for the ejector. Measured with 2000 evaluations it
-        # was 3–36 % for seed 1 and 81–249 % for seed 2: at this budget the front's path errors are
+        # the relative ε-indicator at (t*, level), as for the ejector. Measured with these settings it
+        # was 10–20 % for seed 1, 64–192 % for seed 2, 39–45 % for seed 3: the front's path errors are
         # right to within a small factor, not to a few per cent (the seed decides which local optimum
         # the population settles on). 3.0 (a factor of 4) holds over those seeds; wrong values or a
         # wrong sense miss by far more (the front would not reach the levels' paths at all)
