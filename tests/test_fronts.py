@@ -122,12 +122,11 @@ NEAR_G = {"r1": (3.5, 4.5), "r2": (0.5, 1.5), "r3": (3.0, 4.0), "r4": (2.5, 3.5)
           "rcy": (0.5, 1.5), "theta0": (0.0, 20.0), "x0": (-0.5, 0.5), "y0": (-0.5, 0.5)}
 
 
-@pytest.mark.slow
 def test_the_four_bar_front_is_feasible_in_the_closed_form_and_near_its_epsilon_constraint_optima(tmp_path):
     """configs/fourbar-front.yaml near G, 1500 evaluations (the ends polished): every front design is a
     feasible crank-rocker of the test's own model with the values front.csv gives, no two dominate each
     other, and at two transmission levels the front is near min path error s.t. |90° − μ| ≤ level,
-    computed by Nelder–Mead on the closed form. About 30 s."""
+    computed by Nelder–Mead on the closed form. About 8 s of CPU."""
     box = [f"parameters.{k}={{lower: {a}, upper: {b}}}" for k, (a, b) in NEAR_G.items()]
     study = _study(FOURBAR, box + ["optimizer.pop_size=40", "optimizer.max_evaluations=1500",
                                    "optimizer.polish_evaluations=150"])
@@ -196,7 +195,7 @@ def test_the_envelope_is_the_sphere_that_holds_every_pivot_crank_and_joint_in_ev
 def test_the_hunt_front_runs_and_its_gdi_end_beats_g(tmp_path):
     """configs/hunt-front.yaml on a 3×3×3 grid (243 poses) with a small budget: the front's best GDI is
     at least G's (NSGA-II starts from G, and the front keeps the best GDI it meets), and its smallest
-    design is smaller than G. About 10 s."""
+    design is smaller than G. About 4 s of CPU."""
     study = _study(HUNT, ["mechanism.options.grid=3", "optimizer.pop_size=16", "optimizer.max_evaluations=320",
                           "optimizer.polish_evaluations=40"])
     result = run_study(study, tmp_path / "run")
