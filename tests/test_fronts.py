@@ -147,6 +147,7 @@ def test_the_four_bar_front_is_feasible_in_the_closed_form_and_near_its_epsilon_
         # right to within a small factor, not to a few per cent (the seed decides which local optimum
         # the population settles on). 3.0 (a factor of 4) holds over those seeds; wrong values or a
         # wrong sense miss by far more (the front would not reach the levels' paths at all)
+        gap = np.min(np.maximum(F[:, 0] / t_star - 1.0, (F[:, 1] - level) / level))
         assert 0.0 <= gap <= 3.0, (level, t_star, gap)
 
 
