@@ -38,6 +38,7 @@ BUILT_IN: dict[str, dict[str, str]] = {
         "ejector": "penalopt.mechanisms.ejector:PlanarEjector",
         "hunt": "penalopt.mechanisms.hunt:HuntPlatform",
         "planar": "penalopt.mechanisms.planar:PlanarLinkage",
+        "gough-stewart": "penalopt.mechanisms.gough_stewart:GoughStewart",
         "rpr3": "penalopt.mechanisms.rpr3:RPR3",
     },
     "penalopt.optimizers": {
