@@ -36,6 +36,6 @@ penalty:
 optimizer:
   name: cma
   sigma0: 0.2
-  max_evaluations: 500
+  max_evaluations: 400
 seed: 1
 output: results

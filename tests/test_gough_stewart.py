@@ -184,3 +184,142 @@ def test_the_kernels_index_is_one_over_kappa_of_the_twist_jacobian_normalised_by
         euler[:, j] = (leg_lengths(design, tilted + d, h0) - leg_lengths(design, tilted - d, h0)) / (2e-5 * per)
     twist = inverse_condition(twist_jacobian_fd(design, tilted, h0), length)
     assert abs(inverse_condition(euler, length) - twist) > 1e-3 * twist
+
+
+# -- the stroke and joint checks ------------------------------------------------------------
+def joint_angles(design, pose, h0: float) -> tuple[np.ndarray, np.ndarray]:
+    """Each leg's angle (deg) from its zero-pose direction: at the base (world frame) and at the
+    platform (platform frame, Rᵀ s)."""
+    s = leg_vectors(design, pose, h0)
+    s /= np.linalg.norm(s, axis=1, keepdims=True)
+    s0 = leg_vectors(design, np.zeros(6), h0)
+    s0 /= np.linalg.norm(s0, axis=1, keepdims=True)
+    local = s @ rotation(pose)  # rows Rᵀ s_i
+    angle = lambda a, b: np.degrees(np.arccos(np.clip(np.sum(a * b, axis=1), -1, 1)))  # noqa: E731
+    return angle(s, s0), angle(local, s0)
+
+
+def test_check_margins_are_the_stroke_and_joint_cone_margins():
+    rng = np.random.default_rng(RNG_SEED + 4)
+    limits = dict(rho_min=180.0, rho_max=320.0, base_joint_max=25.0, platform_joint_max=30.0)
+    design, h0 = random_design(rng), 20.0
+    c = mechanism([0.0] * 6, h0=h0, **limits).c
+    for pose in random_poses(rng, 8):
+        rho = leg_lengths(design, pose, h0)
+        base, plat = joint_angles(design, pose, h0)
+        out = np.empty(4)
+        GoughStewart.checks(design, pose, rho, np.eye(6), np.empty((6, 6)), c, out)
+        want = [rho.min() - 180.0, 320.0 - rho.max(), 25.0 - base.max(), 30.0 - plat.max()]
+        # arccos near a few degrees loses ~1e-8 deg; lengths are exact to rounding
+        np.testing.assert_allclose(out, want, rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("limit, reason", [({"rho_max": 1.0}, "leg_too_long"), ({"rho_min": 1e4}, "leg_too_short"),
+                                           ({"base_joint_max": 1.0}, "base_joint_angle"),
+                                           ({"platform_joint_max": 1.0}, "platform_joint_angle")])
+def test_a_limit_that_every_design_breaks_is_the_reason_given(limit, reason):
+    # a one-degree cone is left at the second pose (rx = 10°); a leg of 1 mm or 10 m at the first
+    mech = mechanism([[0.0] * 6, [0.0, 0.0, 0.0, 10.0, 0.0, 0.0]], objective="gdi", **limit)
+    res = mech.evaluate(np.array([[200.0, 100.0, 20.0, 20.0, 200.0]]))
+    assert not res.feasible[0]
+    assert res.reason[0].split("@")[0] == reason
+    assert res.margin[0] < 0
+
+
+def test_the_limits_are_off_by_default():
+    mech = mechanism(random_poses(np.random.default_rng(RNG_SEED + 5), 20).tolist(), objective="gdi")
+    assert mech.evaluate(np.array([[200.0, 100.0, 20.0, 20.0, 200.0]])).feasible[0]
+
+
+# -- the shipped study, the CLI and the drawing ------------------------------------------------------
+def evaluate_cli(*args: str) -> dict:
+    result = CliRunner().invoke(app, ["evaluate", str(STUDY), *args])
+    assert result.exit_code == 0, result.output
+    return json.loads(result.stdout)
+
+
+def test_evaluate_at_one_pose_gives_one_over_kappa_there():
+    design = np.array([180.0, 110.0, 25.0, 35.0, 220.0])
+    pose = np.array([12.0, -8.0, 10.0, 6.0, -7.0, 9.0])
+    record = evaluate_cli(*[f"--design={n}={x}" for n, x in zip(("Rb", "Rp", "ab", "ap", "H"), design)],
+                          "--set", "mechanism.objective=worst_inverse_condition",
+                          "--set", f"mechanism.options.workspace=[{', '.join(map(str, pose))}]")
+    assert record["feasible"] is True
+    h0 = yaml.safe_load(STUDY.read_text())["mechanism"]["options"]["h0"]
+    length = yaml.safe_load(STUDY.read_text())["mechanism"]["options"]["characteristic_length"]
+    # FD twist Jacobian good to ~1e-8 relative (see above)
+    assert record["value"] == pytest.approx(inverse_condition(twist_jacobian_fd(design, pose, h0), length), rel=1e-6)
+
+
+def test_the_drawing_puts_the_legs_between_the_joints_at_home():
+    pytest.importorskip("matplotlib")
+    from penalopt.drawing import figure
+
+    h0 = 15.0
+    mech = mechanism([[0.0] * 6, [20.0, 0.0, -10.0, 0.0, 0.0, 5.0]], objective="gdi", h0=h0)
+    designs = [CUBIC, np.array([180.0, 110.0, 25.0, 35.0, 220.0])]
+    fig = figure(13.0, 7.6)
+    mech.draw(fig, designs, ["G", "X"])
+    assert len(fig.axes) == 2
+    for ax, design in zip(fig.axes, designs):
+        base, plat = joints(design, h0)
+        top = plat + np.array([0.0, 0.0, design[4] - h0])  # A_i at the zero pose
+        legs = [np.array(line.get_data_3d()).T for line in ax.lines if line.get_gid() == "leg"]
+        assert len(legs) == 6
+        # drawn from the compiled geometry: equal to the independent joints up to rounding
+        for i, leg in enumerate(legs):
+            np.testing.assert_allclose(leg, np.array([base[i], top[i]]), atol=1e-9)
+
+
+def test_plot_design_draws_g_and_the_best_of_a_run(tmp_path):
+    pytest.importorskip("matplotlib")
+    from matplotlib.image import imread
+
+    from penalopt import plots
+    from penalopt.config import load_study
+    from penalopt.study import build_study, run_study
+
+    # one pose and a few evaluations: the drawing, not the optimum, is under test
+    spec = load_study(STUDY, ["optimizer.max_evaluations=16", "mechanism.options.workspace=[0, 0, 0, 0, 0, 0]"])
+    run_study(build_study(spec, file=str(STUDY)), tmp_path / "run")
+    png = plots.plot_design(tmp_path / "run", tmp_path / "design.png")
+    img = imread(png)
+    assert img.ndim == 3 and img.shape[0] > 100 and float(np.var(img[..., :3])) > 0.0
+
+
+def independent_gdi(design, options: dict) -> tuple[float, bool]:
+    """(GDI in %, least 1/κ₂) over the study's grid from the FD twist Jacobian, and whether
+    every pose keeps the study's stroke and joint cones."""
+    grid = options["workspace"]["grid"]
+    axes = [np.arange(lo, hi + step / 2, step) for lo, hi, step in (grid[n] for n in ("x", "y", "z", "rx", "ry", "rz"))]
+    poses = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 6)
+    h0, length = options["h0"], options["characteristic_length"]
+    inv, inside = [], True
+    for pose in poses:
+        inv.append(inverse_condition(twist_jacobian_fd(design, pose, h0), length))
+        rho = leg_lengths(design, pose, h0)
+        base, plat = joint_angles(design, pose, h0)
+        inside &= bool(rho.min() >= options["rho_min"] and rho.max() <= options["rho_max"]
+                       and base.max() <= options["base_joint_max"] and plat.max() <= options["platform_joint_max"])
+    return 100 * float(np.mean(inv)), inside
+
+
+# the optimum of `penalopt run configs/gough-stewart.yaml` (seed 1), as docs/parallel-gough-stewart.md gives it
+OPTIMUM = {"Rb": 199.518, "Rp": 110.805, "ab": 10.021, "ap": 10.005, "H": 164.015}
+OPTIMUM_GDI = 54.360  # %
+
+
+def test_the_study_improves_on_g_as_documented():
+    study = yaml.safe_load(STUDY.read_text())
+    options = study["mechanism"]["options"]
+    g = np.array([study["penalty"]["G"][n] for n in OPTIMUM])
+    at_g = evaluate_cli()
+    want, inside = independent_gdi(g, options)
+    assert at_g["feasible"] is True and inside
+    # FD twist Jacobians: 1/κ good to ~1e-8 relative at each of the 729 poses
+    assert at_g["value"] == pytest.approx(want, rel=1e-6)
+    best = evaluate_cli(*[f"--design={n}={x}" for n, x in OPTIMUM.items()])
+    assert best["feasible"] is True
+    # the documented figure has three decimals; the design is rounded to 1e-3 mm / deg
+    assert best["value"] == pytest.approx(OPTIMUM_GDI, abs=2e-3)
+    assert best["value"] > at_g["value"] + 10.0

@@ -249,7 +249,8 @@ def _draw(mech, fig, designs, titles) -> None:
             ax.add_collection3d(Poly3DCollection([ring], facecolor=colour, edgecolor="none", alpha=0.12))
             ax.scatter(*ring.T, color=colour, s=14)
         for i in range(6):
-            ax.plot(*np.array([base[i], plat[i]]).T, color="tab:blue", lw=2.2, label="legs (P, actuated)" if i == 0 else None)
+            ax.plot(*np.array([base[i], plat[i]]).T, color="tab:blue", lw=2.2, gid="leg",
+                    label="legs (P, actuated)" if i == 0 else None)
         ax.scatter(*ref.T, color="tab:purple", s=6, alpha=0.5, label="reference point over the workspace")
         ax.set_xlim(centre[0] - half, centre[0] + half)
         ax.set_ylim(centre[1] - half, centre[1] + half)
