@@ -55,6 +55,20 @@ def figure_legend(fig, legend: dict) -> None:
     fig.legend(list(legend.values()), list(legend.keys()), loc="lower center", ncol=4, fontsize="small", frameon=False)
 
 
+def frame_3d(ax, centre, half: float, title: str, caption: str) -> None:
+    """A mechanism's 3D panel: equal axes in mm over centre ± half, the common view, a title and a caption below."""
+    ax.set_xlim(centre[0] - half, centre[0] + half)
+    ax.set_ylim(centre[1] - half, centre[1] + half)
+    ax.set_zlim(centre[2] - half, centre[2] + half)
+    ax.set_box_aspect((1, 1, 1))
+    ax.view_init(elev=18, azim=-58)
+    ax.set_xlabel("X [mm]")
+    ax.set_ylabel("Y [mm]")
+    ax.set_zlabel("Z [mm]")
+    ax.set_title(title, fontsize="medium")
+    ax.text2D(0.5, -0.04, caption, transform=ax.transAxes, ha="center", va="top", fontsize="x-small", family="monospace")
+
+
 def param_text(names: Sequence[str], units: dict[str, str], x: np.ndarray, per_line: int = 5) -> str:
     """'name = value unit' for every parameter, a few per line, for a panel's caption."""
     items = [f"{n} = {fmt_number(v)} {units[n]}" for n, v in zip(names, x)]

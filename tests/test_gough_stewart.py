@@ -231,6 +231,14 @@ def test_the_limits_are_off_by_default():
     assert mech.evaluate(np.array([[200.0, 100.0, 20.0, 20.0, 200.0]])).feasible[0]
 
 
+def test_a_stroke_that_is_empty_is_refused_naming_the_field():
+    result = CliRunner().invoke(app, ["validate", str(STUDY), "--set", "mechanism.options.rho_min=400"])
+    assert result.exit_code == 2
+    assert result.stdout == ""
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "mechanism.options.rho_max" in lines[0] and "rho_min (400.0)" in lines[0]
+
+
 # -- the shipped study, the CLI and the drawing ------------------------------------------------------
 def evaluate_cli(*args: str) -> dict:
     result = CliRunner().invoke(app, ["evaluate", str(STUDY), *args])

@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator
 
 from ..engine.build import jit
 from ..engine.workspace import Grid, WorkspaceMechanism, WorkspaceOptions
@@ -45,13 +45,13 @@ class GoughStewartOptions(WorkspaceOptions):
                                       description="largest angle of a leg from its home direction at its platform "
                                                   "joint, in the platform frame, deg (180: no limit)")
 
-    @model_validator(mode="after")
-    def _stroke(self):
-        if not self.rho_min < self.rho_max:
-            raise ValueError(f"rho_min ({self.rho_min}) must be below rho_max ({self.rho_max})")
-        if not math.isfinite(self.h0):
-            raise ValueError("h0 must be a finite length")
-        return self
+    @field_validator("rho_max")
+    @classmethod
+    def _stroke(cls, v, info):
+        low = info.data.get("rho_min", 0.0)
+        if not v > low:
+            raise ValueError(f"must be above rho_min ({low}), got {v}")
+        return v
 
 
 class GoughStewart(WorkspaceMechanism):
@@ -90,20 +90,14 @@ class GoughStewart(WorkspaceMechanism):
         return np.array([o.h0, o.rho_min, o.rho_max, o.base_joint_max, o.platform_joint_max])
 
     @staticmethod
-    def initial_guess(p, u, c, out):
-        legs = np.empty((6, 3))
-        arm = np.empty((6, 3))
-        _legs(p, u, c, legs, arm, np.empty((3, 3)))
-        for i in range(6):
-            out[i] = _norm(legs, i)
+    def initial_guess(p, u, c, out):  # the closed form: the leg lengths themselves
+        _lengths(p, u, c, out)
 
     @staticmethod
     def residual(p, u, v, c, out):
-        legs = np.empty((6, 3))
-        arm = np.empty((6, 3))
-        _legs(p, u, c, legs, arm, np.empty((3, 3)))
+        _lengths(p, u, c, out)
         for i in range(6):
-            out[i] = _norm(legs, i) - v[i]
+            out[i] -= v[i]
 
     @staticmethod
     def jac_v(p, u, v, c, out):
@@ -196,6 +190,15 @@ def _legs(p, u, c, legs, arm, rot):  # pragma: no cover - compiled
 
 
 @jit
+def _lengths(p, u, c, out):  # pragma: no cover - compiled
+    """The leg lengths |A_i − B_i| (6,) at pose u."""
+    legs = np.empty((6, 3))
+    _legs(p, u, c, legs, np.empty((6, 3)), np.empty((3, 3)))
+    for i in range(6):
+        out[i] = _norm(legs, i)
+
+
+@jit
 def _twist_rows(p, u, c, out, rot):  # pragma: no cover - compiled
     """out (6, 6): rows [s_iᵀ, ((R p_i) × s_i)ᵀ·π/180] (per mm, per degree about the world axes)."""
     legs = np.empty((6, 3))
@@ -231,7 +234,7 @@ def _draw(mech, fig, designs, titles) -> None:
     """One 3D panel per design at home (the zero pose), on common axes."""
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    from ..drawing import collect_legend, figure_legend, param_text
+    from ..drawing import collect_legend, figure_legend, frame_3d, param_text
 
     fig.set_size_inches(13.0, 7.6)
     h0 = mech.config.h0
@@ -252,17 +255,7 @@ def _draw(mech, fig, designs, titles) -> None:
             ax.plot(*np.array([base[i], plat[i]]).T, color="tab:blue", lw=2.2, gid="leg",
                     label="legs (P, actuated)" if i == 0 else None)
         ax.scatter(*ref.T, color="tab:purple", s=6, alpha=0.5, label="reference point over the workspace")
-        ax.set_xlim(centre[0] - half, centre[0] + half)
-        ax.set_ylim(centre[1] - half, centre[1] + half)
-        ax.set_zlim(centre[2] - half, centre[2] + half)
-        ax.set_box_aspect((1, 1, 1))
-        ax.view_init(elev=18, azim=-58)
-        ax.set_xlabel("X [mm]")
-        ax.set_ylabel("Y [mm]")
-        ax.set_zlabel("Z [mm]")
-        ax.set_title(title, fontsize="medium")
-        ax.text2D(0.5, -0.04, param_text(mech.parameter_names, mech.units, design), transform=ax.transAxes,
-                  ha="center", va="top", fontsize="x-small", family="monospace")
+        frame_3d(ax, centre, half, title, param_text(mech.parameter_names, mech.units, design))
         collect_legend(ax, legend)
     figure_legend(fig, legend)
     fig.subplots_adjust(left=0.02, right=0.98, top=0.9, bottom=0.17, wspace=0.05)

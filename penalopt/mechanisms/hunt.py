@@ -454,7 +454,7 @@ def _draw(mech, fig, designs: list[np.ndarray], titles: list[str]) -> None:
     """Figure 7: each design at the home pose, with the workspace cube (one 3D panel each)."""
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    from ..drawing import collect_legend, figure_legend, fmt, param_text
+    from ..drawing import collect_legend, figure_legend, fmt, frame_3d, param_text
 
     fig.set_size_inches(13.0, 7.6)
     side = float(mech.options.get("cube_side_mm", 0.0))
@@ -488,17 +488,7 @@ def _draw(mech, fig, designs: list[np.ndarray], titles: list[str]) -> None:
         if side > 0:
             for j, edge in enumerate(_cube_edges(np.array([0.0, 0.0, design[0]]), side)):
                 ax.plot(*edge.T, color="tab:purple", lw=0.8, ls=":", label=f"workspace cube ({fmt(side)} mm)" if j == 0 else None)
-        ax.set_xlim(centre[0] - half, centre[0] + half)
-        ax.set_ylim(centre[1] - half, centre[1] + half)
-        ax.set_zlim(centre[2] - half, centre[2] + half)
-        ax.set_box_aspect((1, 1, 1))
-        ax.view_init(elev=18, azim=-58)
-        ax.set_xlabel("X [mm]")
-        ax.set_ylabel("Y [mm]")
-        ax.set_zlabel("Z [mm]")
-        ax.set_title(title, fontsize="medium")
-        ax.text2D(0.5, -0.04, param_text(mech.parameter_names, mech.units, design), transform=ax.transAxes, ha="center", va="top",
-                  fontsize="x-small", family="monospace")
+        frame_3d(ax, centre, half, title, param_text(mech.parameter_names, mech.units, design))
         collect_legend(ax, legend)
     figure_legend(fig, legend)
     fig.subplots_adjust(left=0.02, right=0.98, top=0.9, bottom=0.17, wspace=0.05)
