@@ -220,6 +220,71 @@ def test_a_tree_gives_the_same_closure_and_the_first_failure_in_tree_order():
         assert rb.fail_index[i] == first
 
 
+class Integrals(Engine):
+    """The slider-crank with the integral reducer and a path check: ∫ (s − l + r) dθ over the turn
+    (trapezoidal rule, θ in degrees) is the value, and its running integral from the root must stay
+    ≥ 0 (s − l + r = r (1 + cos θ) − l (1 − cos φ): negative where the rod leans far)."""
+
+    reducers = ("integral",)
+    path_checks = (("area_below_zero", 0),)
+
+    @staticmethod
+    def quantities(p, u, v, jv, ju, c, out):
+        out[0] = v[1] - p[1] + p[0]
+
+    @staticmethod
+    def values(p, r, c, out):
+        out[0] = r[0]
+
+
+class IntegralsFromHalfTurn(Integrals):
+    def tree(self):
+        k = self.u.shape[0]
+        return grid_tree((k,), (k // 2,))
+
+
+def test_the_integral_reducer_and_the_path_check_follow_the_closed_form():
+    s = AssemblySettings()
+    seq, tree = Integrals("stroke", s), IntegralsFromHalfTurn("stroke", s)
+    x = random_designs(300, seed=9)
+    x = x[x[:, 1] > x[:, 0] + np.abs(x[:, 2])]  # designs that assemble over the whole turn
+    th = seq.u[:, 0]
+    q = closed_form_positions(x, 72) - x[:, 1:2] + x[:, :1]  # s − l + r at each crank angle
+    pieces = 0.5 * (q[:, 1:] + q[:, :-1]) * np.diff(th)  # the trapezoidal rule, Δθ = 5°
+    running = np.concatenate([np.zeros((len(x), 1)), np.cumsum(pieces, axis=1)], axis=1)
+    fails_t = np.abs(x[:, 2:3] - x[:, :1] * np.sin(np.radians(th))) / x[:, 1:2] > np.cos(np.radians(MU_MIN))
+    fails_p = running < 0
+    fails_p[:, 0] = False  # the root is not tested
+    both = fails_t | fails_p
+    res = seq.evaluate(x)
+    assert {"area_below_zero", "transmission_below_min", ""} <= {r.split("@")[0] for r in res.reason}
+    # positions from Newton–Raphson to ~1e-10 mm, 72 pieces of 5°: the integral to 1e-7 mm·deg
+    np.testing.assert_allclose(res.raw_value, running[:, -1], rtol=0, atol=1e-7)
+    for i in range(len(x)):
+        if not both[i].any():
+            assert res.feasible[i]
+            continue
+        j = int(np.argmax(both[i]))  # the first failing angle; the transmission check comes first there
+        code = "transmission_below_min" if fails_t[i, j] else "area_below_zero"
+        assert res.reason[i] == f"{code}@{seq.labels[j]}"
+    # the margin includes the running integral: ≥ 0 exactly where feasible
+    closed = np.isfinite(res.margin)
+    np.testing.assert_array_equal(res.margin[closed] >= 0, res.feasible[closed])
+    # from θ = 180° both ways round, the edges are the same intervals (|Δθ| = 5°): the same integral
+    np.testing.assert_allclose(tree.evaluate(x).raw_value, res.raw_value, rtol=0, atol=1e-7)
+
+
+class NotAnIntegral(Engine):
+    path_checks = (("x", 0),)  # the stroke's quantities are a max and a min, not integrals
+
+
+def test_a_path_check_on_a_quantity_that_is_not_an_integral_is_refused():
+    from penalopt.mechanisms import MechanismContractError
+
+    with pytest.raises(MechanismContractError, match="not integrals"):
+        NotAnIntegral("stroke", AssemblySettings())
+
+
 # -- the penalised objective on the engine ----------------------------------------------------
 def test_the_penalised_objective_is_the_same_on_both_and_the_margin_saves_model_calls():
     from penalopt.config import load_study

@@ -10,8 +10,9 @@ Per design, over the configuration tree in breadth-first order: the initial gues
 root, the predictor from the parent elsewhere (eq. 8: v ≈ v_parent + B_vu Δu,
 B_vu = −J_v⁻¹ J_u), Newton–Raphson on h / scale (eq. 11: v ← v − J_v⁻¹ h, converged when
 max |h / scale| ≤ tol after fewer than iter_max updates), the conditioning test, the checks
-(margins, ≥ 0 passes), the first failure in tree order and the objective's reductions. No
-exceptions: a non-finite number fails the test that reads it.
+(margins, ≥ 0 passes), the path checks (running integrals along the tree, ≥ 0 passes), the
+first failure in tree order and the objective's reductions. No exceptions: a non-finite number
+fails the test that reads it.
 """
 
 import math
@@ -25,8 +26,8 @@ from penalopt.engine.linalg import JIT, conditioning, sign, solve
 S_ITER_MAX, S_TOL, S_MODE, S_EPS, S_NEED_VALUE = 0, 1, 2, 3, 4
 # failure codes per design; a check j fails with CHECK + j
 OK, NON_FINITE, CONSTRAINT, NR, CONDITIONING, CHECK = 0, 1, 2, 3, 4, 5
-# reducers of the per-configuration quantities
-SUM, MEAN, MIN, MAX = 0, 1, 2, 3
+# reducers of the per-configuration quantities (INTEGRAL: trapezoidal rule along the tree's edges)
+SUM, MEAN, MIN, MAX, INTEGRAL = 0, 1, 2, 3, 4
 
 @njit(**JIT)
 def _central_differences(p, u, v, c, out, wrt_u):  # pragma: no cover - compiled
@@ -124,13 +125,14 @@ def newton(p, u, v, c, scale, iter_max, tol, h, jv, step, w, r):  # pragma: no c
 
 
 @njit(**JIT)
-def design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints,
+def design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints, path_q,
            feasible, code, where, iters, cond_min, margin, raw, V, IT):  # pragma: no cover - compiled
     """Everything of design d (one row of each output)."""
     p = P[d]
     kk, k = U.shape
     m = V.shape[2]
     n_q = reducers.size
+    n_path = path_q.size  # path checks: the running integral of quantity path_q[j] is a margin
     for j in range(p.size):
         if not math.isfinite(p[j]):
             code[d] = NON_FINITE
@@ -167,6 +169,9 @@ def design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constrain
     chk = np.empty(max(n_checks, 1))
     q = np.empty(max(n_q, 1))
     acc = np.empty(max(n_q, 1))
+    need_q = n_q > 0 and (need_value or n_path > 0)  # a path check needs the quantities at every configuration
+    q_at = np.empty((kk if need_q else 1, max(n_q, 1)))  # each configuration's quantities, for its children
+    run_at = np.zeros((kk if need_q else 1, max(n_q, 1)))  # running integrals from the root
     for j in range(n_q):
         acc[j] = np.inf if reducers[j] == MIN else (-np.inf if reducers[j] == MAX else 0.0)
     root = order[0]
@@ -222,16 +227,38 @@ def design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constrain
                     least = min(least, chk[j])
                 if not chk[j] >= 0.0 and first == kk:
                     first, fcode = pos, CHECK + j
-        if need_value and n_q > 0:
+        if need_q:
             quantities(p, u, v, jv, ju, C, q)
+            length = 0.0  # ‖u − u_parent‖, the edge of the trapezoidal rule
+            if pos > 0:
+                a = parent[i]
+                for t in range(k):
+                    du = u[t] - U[a, t]
+                    length += du * du
+                length = math.sqrt(length)  # |Δu| exactly where k = 1
             for j in range(n_q):
                 red = reducers[j]
+                q_at[i, j] = q[j]
                 if red == MIN:
                     acc[j] = min(acc[j], q[j])
                 elif red == MAX:
                     acc[j] = max(acc[j], q[j])
+                elif red == INTEGRAL:
+                    if pos > 0:
+                        piece = 0.5 * (q[j] + q_at[a, j]) * length
+                        run_at[i, j] = run_at[a, j] + piece
+                        acc[j] += piece
                 else:
                     acc[j] += q[j]
+            if pos > 0:  # the path checks, after the checks: the running integral at i, ≥ 0 passes
+                for j in range(n_path):
+                    pm = run_at[i, path_q[j]]
+                    if math.isnan(pm):
+                        unknown = True
+                    else:
+                        least = min(least, pm)
+                    if not pm >= 0.0 and first == kk:
+                        first, fcode = pos, CHECK + n_checks + j
         # B_vu = −J_v⁻¹ J_u for the children (0 where J_v is singular)
         for t in range(k):
             for s in range(m):
@@ -258,18 +285,18 @@ def design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constrain
 
 
 @njit(parallel=True, **JIT)
-def run_parallel(P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints,
+def run_parallel(P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints, path_q,
                  feasible, code, where, iters, cond_min, margin, raw, V, IT):  # pragma: no cover - compiled
     """``design`` for every row of P, designs shared among numba's threads."""
     for d in prange(P.shape[0]):
-        design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints,
+        design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints, path_q,
                feasible, code, where, iters, cond_min, margin, raw, V, IT)
 
 
 @njit(**JIT)
-def run_serial(P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints,
+def run_serial(P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints, path_q,
                feasible, code, where, iters, cond_min, margin, raw, V, IT):  # pragma: no cover - compiled
     """The same, on the calling thread (a forked child, or a batch of one)."""
     for d in range(P.shape[0]):
-        design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints,
+        design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints, path_q,
                feasible, code, where, iters, cond_min, margin, raw, V, IT)

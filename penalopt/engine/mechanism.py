@@ -13,7 +13,7 @@ function (static method)                           out            what it is
 ``jac_u(p, u, v, c, out)`` (optional)              (m, k)         ∂h/∂u (the predictor); the same if absent
 ``residual_scale(p, c, out)`` (optional)           (m,)           the size of h for the stopping test (1)
 ``checks(p, u, v, jv, ju, c, out)`` (optional)     (checks,)      a margin per check, ≥ 0 passes
-``quantities(p, u, v, jv, ju, c, out)``            (reducers,)    per-configuration quantities
+``quantities(p, u, v, jv, ju, c, out)``            (reducers,)    per-configuration quantities (and integrands)
 ``values(p, r, c, out)``                           (objectives,)  the objectives from the reduced quantities r
 ``constraints(p, c, out)`` (optional)              (constraints,) design constraints g(p) ≤ 0
 =================================================  =============  ==========================================
@@ -35,7 +35,7 @@ from ..mechanisms.loop import GLOBAL, SCALED, MechanismContractError
 from . import build
 from .tree import sequence_tree, tree_order
 
-REDUCERS = {"sum": 0, "mean": 1, "min": 2, "max": 3}
+REDUCERS = {"sum": 0, "mean": 1, "min": 2, "max": 3, "integral": 4}
 MODES = {"partitioned": 0, "scaled": 1, "global": 2}
 _LOCK = threading.Lock()  # numba's work-queue layer aborts if two threads launch parallel kernels at once
 _KERNELS: dict[type, object] = {}
@@ -54,7 +54,10 @@ class EngineMechanism(Mechanism):
     check_codes: ClassVar[tuple[str, ...]] = ()  # the reason code of each check, in the order of checks' out
     constraint_names: ClassVar[tuple[str, ...]] = ()
     constraint_code: ClassVar[str] = "design_constraint"
-    reducers: ClassVar[tuple[str, ...]] = ()  # one per quantity: sum, mean, min or max over the configurations
+    reducers: ClassVar[tuple[str, ...]] = ()  # one per quantity: sum, mean, min, max or integral over the configurations
+    # (reason code, index of an "integral" quantity): its running integral from the root is a margin
+    # at every other configuration, tested after the checks; an instance may set its own before __init__
+    path_checks: ClassVar[tuple[tuple[str, int], ...]] = ()
     # batches smaller than this run on the calling thread: waking numba's threads costs more than
     # they save on a few designs of a light mechanism (measured on the slider-crank example, 72
     # configurations: 10 designs took 2.7× longer threaded than serial on a loaded 2-core machine)
@@ -96,12 +99,17 @@ class EngineMechanism(Mechanism):
         self.c = np.ascontiguousarray(self.constants(), dtype=float).reshape(-1)
         self.dscale = np.ascontiguousarray(np.broadcast_to(np.asarray(self.coordinate_scales(), dtype=float), (k + m,)))
         self.reducer_codes = np.array([REDUCERS[r] for r in self.reducers], dtype=np.int64)
+        bad = [q for _, q in self.path_checks if not (0 <= q < len(self.reducers) and self.reducers[q] == "integral")]
+        if bad:
+            raise MechanismContractError(f"{type(self).__name__}.path_checks: quantities {bad} are not integrals "
+                                         f"(reducers {self.reducers})")
+        self.path_quantities = np.array([q for _, q in self.path_checks], dtype=np.int64)
         self.objective_index = list(self.objectives).index(self.objective.name)
         self.numerical_jacobians = [f for f in ("jac_v", "jac_u") if getattr(type(self), f) is None]
         mode = self.settings.conditioning
         self.fail_codes = np.array(["", "non_finite_design", self.constraint_code, "nr_not_converged",
                                     "conditioning_below_eps" if mode == "global" else "det_jv_below_eps",
-                                    *self.check_codes], dtype=object)
+                                    *self.check_codes, *(code for code, _ in self.path_checks)], dtype=object)
 
     # -- what a subclass may override (numpy level, called once) -----------------------------
     def inputs(self) -> np.ndarray:  # pragma: no cover - abstract
@@ -154,7 +162,7 @@ class EngineMechanism(Mechanism):
         fn = module.run_serial if n < self.parallel_from or forked() else module.run_parallel
         with _LOCK:
             fn(p, self.c, self.u, self.parent, self.order, self.dscale, settings, self.reducer_codes,
-               len(self.check_codes), len(self.constraint_names), *out.values())
+               len(self.check_codes), len(self.constraint_names), self.path_quantities, *out.values())
         return out
 
     def evaluate(self, designs: np.ndarray, need_value: bool = True) -> MechanismResult:
