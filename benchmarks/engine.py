@@ -9,10 +9,18 @@ engine, numpy, …) so that both see the same load, medians and the median of th
 ratios; model calls per infeasible design with the boolean check, with the margin, and with the
 engine's margin hidden (the same kernel, bisection only); and the kernel's compile time in a
 fresh interpreter with an empty cache, then in a second one that loads it from that cache.
+
+The ejector case (``bench_ejector_engine``): configs/ejector-torque.yaml on the engine (the shipped
+``kernel: compiled``) beside its numpy reference (``kernel: numpy``), penalised evaluations/s at batch
+10 and 200, designs over the box and near the torque optimum. ``python benchmarks/engine.py
+--ejector-against COMMIT`` adds the ejector of an earlier commit (its own numba continuation, loaded
+from git) beside the engine, with and without the engine's margin.
 """
 
 from __future__ import annotations
 
+import argparse
+import importlib.util
 import json
 import os
 import statistics
@@ -26,6 +34,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 FOLDER = ROOT / "examples" / "slider_stroke"
+EJECTOR = ROOT / "configs" / "ejector-torque.yaml"
 SECTION = "13 engine"
 
 _CHILD = """
@@ -47,7 +56,7 @@ print(json.dumps({"import": t1 - t0, "parallel": t2 - t1, "serial": t3 - t2, "hi
 """
 
 
-def _study(name: str, overrides: list[str] | None = None):
+def _study(name: str | Path, overrides: list[str] | None = None):
     from penalopt.config import load_study
     from penalopt.study import build_study
 
@@ -101,6 +110,63 @@ class _HiddenMargin:
         res = self._mech.evaluate(designs, need_value)
         res.margin[:] = np.nan
         return res
+
+
+def _ejector_at(commit: str, objective: str, settings, options):
+    """The ejector of penalopt/mechanisms/ejector.py at a git commit, built like the current one."""
+    text = subprocess.run(["git", "show", f"{commit}:penalopt/mechanisms/ejector.py"], cwd=ROOT, capture_output=True,
+                          text=True, check=True).stdout
+    text = text.replace("from .base import", "from penalopt.mechanisms.base import").replace(
+        "from .loop import", "from penalopt.mechanisms.loop import")
+    folder = Path(tempfile.mkdtemp(prefix="penalopt-ejector-"))
+    path = folder / f"ejector_{commit[:12]}.py"
+    path.write_text(text, encoding="utf-8")
+    spec = importlib.util.spec_from_file_location(path.stem, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[path.stem] = module  # pydantic resolves the options' annotations through it
+    spec.loader.exec_module(module)
+    return module.PlanarEjector(objective, settings, options)
+
+
+def bench_ejector_engine(rep, quick: bool, against: str | None = None) -> None:
+    """The ejector on the engine beside its numpy reference (and, with ``against``, beside the
+    ejector of that commit), penalised evaluations/s, repeats interleaved."""
+    from penalopt.penalty import PenalisedObjective
+
+    engine = _study(EJECTOR)
+    reference = _study(EJECTOR, ["mechanism.options.kernel=numpy"])
+    o = engine.objective
+    rng = np.random.default_rng(7)
+    lo, hi = o.lower, o.upper
+    box = lo + (hi - lo) * rng.uniform(size=(200, lo.size))
+    # around Table I's torque optimum (x, z, l) = (−1.47, 7.16, 9.54) cm, on the |J_v| border: 3 % of each range
+    near = np.clip(np.array([-1.47, 7.16, 9.54]) + 0.03 * (hi - lo) * rng.standard_normal((200, lo.size)), lo, hi)
+    repeats = 3 if quick else 7
+    fns = {"numpy": reference.objective, "engine": o}
+    if against:
+        m = o.mechanism
+        old = _ejector_at(against, m.objective.name, m.settings, m.options)
+        fns = {f"kernel of {against[:7]}": PenalisedObjective(old, lo, hi, o.settings), "engine": o,
+               "engine, margin hidden": PenalisedObjective(_HiddenMargin(m), lo, hi, o.settings)}
+    for label, xs in (("designs over the box", box), ("designs near the torque optimum", near)):
+        feasible = o(xs).feasible.mean()
+        for n in (10, 200):
+            for other in [k for k in fns if k != "engine"]:
+                rates, ratios = interleaved_rates({other: fns[other], "engine": fns["engine"]}, xs[:n], repeats)
+                ratio = statistics.median(ratios)
+                target = ("≥ 1/1.5 of the old kernel", ratio >= 1 / 1.5) if other.startswith("kernel of") else (None, None)
+                rep.add(SECTION, f"ejector, penalised evaluations/s, batch of {n}, {label}: {other} | engine",
+                        f"{_rate(rates[other])} | {_rate(rates['engine'])} /s", target=target[0] or "",
+                        status="" if target[1] is None else ("met" if target[1] else "not met"),
+                        note=f"engine {ratio:.2f}× (median of {repeats} interleaved rounds, range "
+                             f"{min(ratios):.2f}–{max(ratios):.2f}×); {feasible:.0%} of the 200 feasible")
+    ea, eb = reference.objective(box), o(box)
+    bad = ~ea.feasible
+    rep.add(SECTION, "ejector, model calls per infeasible design: numpy reference (bisection) | engine (margin)",
+            f"{ea.model_calls[bad].mean():.1f} | {eb.model_calls[bad].mean():.1f}",
+            note=f"{bad.sum()} infeasible of {len(box)}; same verdicts and reasons: "
+                 f"{np.array_equal(ea.feasible, eb.feasible) and np.array_equal(ea.reason, eb.reason)}; "
+                 f"largest value difference {np.nanmax(np.abs(ea.value - eb.value)):.1e}")
 
 
 def bench_engine(rep, quick: bool) -> None:
@@ -159,3 +225,17 @@ def bench_engine(rep, quick: bool) -> None:
             note=f"{bad.sum()} infeasible of {len(x)}; the engine with its margin hidden (bisection) {calls[2]:.1f}; "
                  f"median with the margin {np.median(eb.model_calls[bad]):.0f}; same verdicts and reasons: {same}; "
                  f"largest value difference {np.nanmax(np.abs(ea.value - eb.value)):.1e}")
+    bench_ejector_engine(rep, quick)
+
+
+if __name__ == "__main__":  # the ejector case alone, optionally beside an earlier commit's ejector
+    sys.path.insert(0, str(ROOT))
+    from benchmarks.common import Report
+
+    ap = argparse.ArgumentParser(description="the ejector on the engine beside its numpy reference")
+    ap.add_argument("--ejector-against", metavar="COMMIT", help="also beside the ejector of this git commit")
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args()
+    report = Report()
+    bench_ejector_engine(report, args.quick, args.ejector_against)
+    print(report.text())

@@ -168,24 +168,68 @@ def test_coupling_matrix_is_the_slope_of_the_closed_form_arm_angle(design):
     np.testing.assert_allclose(bvu, fd, rtol=1e-6, atol=1e-8)
 
 
-@pytest.mark.parametrize("objective", ["max_torque", "final_velocity"])
-def test_compiled_and_numpy_kernels_give_identical_results(objective):
+def engine_sample() -> np.ndarray:
+    """Designs over the shipped box and around it, with every outcome: feasible, Newton–Raphson
+    failing, |J_v| and J_u below ε, the ball stalling (final velocity), l ≤ 0 and a NaN."""
     rng = np.random.default_rng(11)
-    designs = np.vstack([rng.uniform([-10, 0, 2], [10, 20, 20], (400, 3)), CLOSING_DESIGNS])
-    a = ejector(objective, kernel="compiled").evaluate(designs)
-    b = ejector(objective, kernel="numpy").evaluate(designs)
+    extra = [[-7.51, 13.41, 13.65], [-2.84, 11.43, 7.79], [5.0, 5.0, 5.0], [-2.0, 12.0, 2.0],
+             [-2.0, 12.0, 0.0], [-2.0, 12.0, -3.0], [np.nan, 12.0, 12.0]]
+    return np.vstack([rng.uniform([-10, 0, 2], [10, 20, 20], (400, 3)), CLOSING_DESIGNS, extra])
+
+
+@pytest.mark.parametrize("conditioning", ["partitioned", "scaled", "global"])
+@pytest.mark.parametrize("objective", ["max_torque", "final_velocity"])
+def test_the_engine_gives_the_numpy_references_verdicts_reasons_and_values(objective, conditioning):
+    designs = engine_sample()
+    # ε of the scaled measure (dimensionless) set where some designs of the sample fail it
+    settings = AssemblySettings(eps={**EPS, "det_scaled": 0.1}, conditioning=conditioning)
+    engine = PlanarEjector(objective, settings)  # kernel: compiled, the default
+    reference = PlanarEjector(objective, settings, {"kernel": "numpy"})
+    assert engine.reference is None and reference.reference is not None
+    a, b = engine.evaluate(designs), reference.evaluate(designs)
+    codes = {r.split("@")[0] for r in a.reason}
+    # the sample holds every outcome, so that the comparison is not vacuous
+    # (global: one equation gives one unit row, whose σ is 1: that test cannot fail here)
+    want = {"", "nr_not_converged", "ju_below_eps", "invalid_design", "non_finite_design"}
+    want |= set() if conditioning == "global" else {"det_jv_below_eps"}
+    assert want | ({"ball_stalls"} if objective == "final_velocity" else set()) <= codes
     np.testing.assert_array_equal(a.feasible, b.feasible)
     np.testing.assert_array_equal(a.reason, b.reason)
     np.testing.assert_array_equal(a.nr_iterations, b.nr_iterations)
-    # the two kernels do the same arithmetic in the same order (they agree bit for bit here);
-    # 1e-12 only leaves room for a compiler that fuses a multiply-add
+    # the same updates (eq. 11 on h/R²), predictor (eq. 8), torque peak and trapezoidal rule in the
+    # same order: equal to the last bit on the machine they were written on; 1e-12 leaves room for
+    # numpy's vectorised sin/cos against libm's in compiled code, which differ in the last ulp
     np.testing.assert_allclose(a.raw_value, b.raw_value, rtol=1e-12)
     np.testing.assert_allclose(a.value, b.value, rtol=1e-12)
-    np.testing.assert_allclose(a.conditioning, b.conditioning, rtol=1e-12)
+    # |det| of a 1×1 J_v on both; the scaled and global measures by np.linalg (norm, SVD) against
+    # the engine's own sums and SVD: a few ulps of numbers of size 1e-3 … 1
+    np.testing.assert_allclose(a.conditioning, b.conditioning, rtol=1e-10)
+    # the engine's margin: ≥ 0 exactly where the design is feasible (the reference has none)
+    closed = np.isfinite(a.margin)
+    assert closed.sum() > 100 and np.all(np.isnan(b.margin))
+    np.testing.assert_array_equal(a.margin[closed] >= 0, a.feasible[closed])
     assert a.feasible.sum() > 20 and (~a.feasible).sum() > 20  # both outcomes are exercised
 
 
-# -- the objectives ------------------------------------------------------------------------
+def test_the_engines_margin_is_the_least_of_its_tests_in_units_of_their_eps():
+    # at a feasible design, recomputed from the oracle's J's: the least over the stroke of
+    # (|J_v| − ε_jv)/ε_jv, (J_u − ε_ju)/ε_ju and, for the final velocity, u̇²/2 (the running integral)
+    design = EJECTOR_G
+    for objective in ("max_torque", "final_velocity"):
+        mech = ejector(objective)
+        res = mech.evaluate(design[None, :])
+        assert res.feasible[0]
+        _, jv, ju = pushing_branch(*(design * CM), mech.stroke)
+        expected = min(np.min((np.abs(jv) - EPS["jv"]) / EPS["jv"]), np.min((ju - EPS["ju"]) / EPS["ju"]))
+        if objective == "final_velocity":
+            accel = 1.4 * np.abs(ju / jv) / M - GRAV / 2
+            half_v2 = np.cumsum(0.5 * (accel[1:] + accel[:-1]) * np.diff(mech.stroke))
+            expected = min(expected, half_v2.min())
+        # the roots agree to Newton–Raphson's tolerance (~1e-10 rad): the margins to 1e-7 relative
+        assert res.margin[0] == pytest.approx(expected, rel=1e-7)
+
+
+# -- the objectives ----# -- the objectives ------------------------------------------------------------------------
 FORCE = M * (0.4**2 / (2 * L) + GRAV / 2)  # M(a + g/2), a = 0.4²/(2·0.2) = 0.4 m/s²
 
 

@@ -391,7 +391,7 @@ def test_penalopt_mechanisms_says_how_each_mechanism_runs():
 
     seen = {name: (describe(MECHANISMS.resolve(name))["runs"], describe(MECHANISMS.resolve(name))["protocol"])
             for name in ("ejector", "hunt", "planar")}
-    # the three shipped mechanisms run their numba kernels by default (kernel: compiled)
-    assert seen == {"ejector": ("compiled", "loop"), "hunt": ("compiled", "custom"), "planar": ("compiled", "loop")}
+    # the three shipped mechanisms run compiled by default (kernel: compiled): the ejector on the engine
+    assert seen == {"ejector": ("compiled", "engine"), "hunt": ("compiled", "custom"), "planar": ("compiled", "loop")}
     assert (describe(Engine)["runs"], describe(Engine)["protocol"]) == ("compiled", "engine")
     assert (describe(Numpy)["runs"], describe(Numpy)["protocol"]) == ("numpy", "loop")

@@ -7,7 +7,10 @@ angle). Loop closure, eq. (15):
 
     h(u, v) = (u√3/2 + x + l cos v)² + (u/2 − z + l sin v)² − R²
 
-Designs are given in cm (as in Table I) and computed in SI units.
+Designs are given in cm (as in Table I) and computed in SI units. The model is written twice:
+``PlanarEjector`` (the mechanism ``ejector``) as the compiled engine's scalar functions
+(penalopt.engine, docs/engine.md), and ``EjectorReference`` on the numpy loop-closure protocol,
+the reference that ``mechanism.options.kernel: numpy`` runs; tests/test_ejector.py holds them equal.
 """
 
 from __future__ import annotations
@@ -16,14 +19,16 @@ import math
 from typing import Any, Literal
 
 import numpy as np
-from numba import njit
 from pydantic import Field, field_validator
 
+from ..engine.build import jit
+from ..engine.mechanism import EngineMechanism
 from .base import MechanismOptions, Objective, Parameter, Threshold
 from .loop import Closure, LoopMechanism
 
 SQRT3 = np.sqrt(3.0)
 CM = 0.01  # m per cm
+TINY = float(np.finfo(float).tiny)
 
 
 class EjectorOptions(MechanismOptions):
@@ -36,7 +41,7 @@ class EjectorOptions(MechanismOptions):
     torque_n_m: float = Field(1.4, description="final_velocity: constant arm torque")
     stroke_points: int = Field(101, ge=2, description="configurations along the stroke")
     kernel: Literal["compiled", "numpy"] = Field(
-        "compiled", description="compiled (numba continuation) or numpy (the generic loop-closure protocol)")
+        "compiled", description="compiled (the engine, penalopt.engine) or numpy (the loop-closure protocol, the reference)")
 
     @field_validator("slope_deg")
     @classmethod
@@ -47,9 +52,14 @@ class EjectorOptions(MechanismOptions):
         return v
 
 
-class PlanarEjector(LoopMechanism):
+THRESHOLDS = (Threshold("ju", "m", 1e-3, "J_u (eq. 16) must stay at or above this: the arm pushes, never pulls (eq. 23)"),)
+
+
+class _Ejector:
+    """What both versions share: the declarations, the stroke, the numpy formulas of eqs. (15)–(17)
+    (the reference's physics, and the tests' and the drawing's), the drawing."""
+
     name = "ejector"
-    runs = "compiled"  # its numba kernel; mechanism.options.kernel: numpy is the reference path
     description = "planar ball ejector (slider-crank), section 4 of the method"
     parameters = (
         Parameter("x", "cm", "horizontal coordinate of the arm pivot P (eq. 15 sign convention)"),
@@ -65,14 +75,10 @@ class PlanarEjector(LoopMechanism):
         ),
     }
     det_threshold = Threshold("jv", "m²", 6e-3, "|J_v| (eq. 17) must stay at or above this over the stroke (eq. 22)")
-    thresholds = (
-        Threshold("ju", "m", 1e-3, "J_u (eq. 16) must stay at or above this: the arm pushes, never pulls (eq. 23)"),
-    )
     reasons = {
         "ju_below_eps": "J_u is below its ε (the arm would pull the ball) at {where}",
         "ball_stalls": "the ball stops before the end of the stroke at {where}",
     }
-    Options = EjectorOptions
     # what `penalopt init ejector` writes: the shipped studies' box (the paper gives none) and its start point
     default_bounds = {"x": (-10.0, 10.0), "z": (0.0, 20.0), "l": (2.0, 20.0)}
     default_reference = {"x": -2.0, "z": 12.0, "l": 12.0}
@@ -82,78 +88,18 @@ class PlanarEjector(LoopMechanism):
     constraint_names = ("l<=0",)
     constraint_code = "invalid_design"
 
-    def __init__(self, objective, settings, options=None):
-        super().__init__(objective, settings, options)
-        self.stroke = self.u[:, 0]
+    @property
+    def stroke(self) -> np.ndarray:
+        return self.u[:, 0]
 
-    # -- the protocol: inputs, residual, Jacobians, branch, objective ----------------------
     def inputs(self) -> np.ndarray:
         return np.linspace(0.0, float(self.config.stroke_m), int(self.config.stroke_points))
 
     def input_labels(self) -> list[str]:
         return [f"u={u:.4f}m" for u in self.inputs()]
 
-    def residual(self, p, u, v):
-        x, z, l = (p[:, i : i + 1] * CM for i in range(3))
-        return self.h(u, v, x, z, l)
-
-    def residual_scale(self, p):
-        return self.config.ball_radius_m ** 2  # h/R² is dimensionless
-
     def coordinate_scales(self):
         return np.array([self.config.stroke_m, 1.0])  # u over the stroke, v in radians
-
-    def jacobian_v(self, p, u, v):
-        x, z, l = (p[:, i : i + 1] * CM for i in range(3))
-        return self.jacobians(u, v, x, z, l)[1][..., None]
-
-    def jacobian_u(self, p, u, v):
-        x, z, l = (p[:, i : i + 1] * CM for i in range(3))
-        return self.jacobians(u, v, x, z, l)[0][..., None]
-
-    def initial_guess(self, p):
-        x, z, l = (p[:, i] * CM for i in range(3))
-        return self.start_configuration(x, z, l)[:, None]
-
-    def constraints(self, p):
-        return np.finfo(float).tiny - p[:, 2:3]  # the arm needs a length: l > 0
-
-    def checks(self, p, closure: Closure):
-        ju, jv = closure.ju[..., 0, 0], closure.jv[..., 0, 0]
-        tests = [("ju_below_eps", ju >= self.eps["ju"])]
-        if self.objective.name == "final_velocity":
-            v2 = self.speed_squared_profile(ju, jv)
-            # the ball must keep moving: u̇² > 0 everywhere after the start
-            tests.append(("ball_stalls", np.concatenate([np.ones((v2.shape[0], 1), bool), v2[:, 1:] > 0], axis=1)))
-        return tests
-
-    def objective_value(self, name, p, closure: Closure):
-        ju, jv = closure.ju[..., 0, 0], closure.jv[..., 0, 0]
-        if name == "max_torque":
-            return np.max(self.torque_profile(ju, jv), axis=1)
-        return np.sqrt(np.maximum(self.speed_squared_profile(ju, jv)[:, -1], 0.0))
-
-    def solve(self, p: np.ndarray) -> Closure:
-        """The compiled continuation (default) or the protocol's generic one (``kernel: numpy``).
-
-        Both do the same arithmetic in the same order: eq. (11) on h/R², the predictor
-        dv = B_vu du (eq. 8). The compiled loop avoids numpy's per-call overhead, which
-        dominates for this one-equation loop. Tests hold them equal.
-        """
-        if self.config.kernel == "numpy":
-            return super().solve(p)
-        dm = p * CM
-        x, z, l = (np.ascontiguousarray(c) for c in dm.T)
-        v0 = self.start_configuration(x, z, l)
-        v, ju, jv, converged, iterations = _stroke_kernel(x, z, l, np.ascontiguousarray(self.stroke), v0,
-                                                          float(self.config.ball_radius_m) ** 2,
-                                                          int(self.settings.iter_max), float(self.settings.nr_tol))
-        return Closure(self.u, v[..., None], jv[..., None, None], ju[..., None, None], converged, iterations)
-
-    def solve_stroke(self, designs_m: np.ndarray):
-        """(v, J_u, J_v, converged, iterations), each (n, K), for designs in metres."""
-        c = self.solve(np.asarray(designs_m, dtype=float) / CM)
-        return c.v[..., 0], c.ju[..., 0, 0], c.jv[..., 0, 0], c.converged, c.iterations
 
     # -- drawing (Figure 7) ---------------------------------------------------------------
     def positions(self, design: np.ndarray, positions: int = 5) -> dict[str, np.ndarray]:
@@ -164,7 +110,7 @@ class PlanarEjector(LoopMechanism):
         """Ball and arm at several positions of the stroke, one panel per design."""
         _draw(self, fig, designs, titles, positions)
 
-    # -- the loop, eqs. (15)-(17) -----------------------------------------------------------
+    # -- the loop, eqs. (15)-(17), batched in numpy ---------------------------------------------
     @staticmethod
     def _terms(u, v, x, z, l):
         a = u * SQRT3 / 2 + x + l * np.cos(v)
@@ -214,12 +160,56 @@ class PlanarEjector(LoopMechanism):
         towards_ball = np.arctan2(z, -x)
         return np.where(exists, v, towards_ball)
 
-    # -- objectives ----------------------------------------------------------------
+    # -- the objectives' loads --------------------------------------------------------------
     def _force_needed(self) -> float:
         """M(ü + g sin α) for the constant-acceleration ramp of max_torque (eq. 19)."""
         o = self.config
         accel = o.final_speed_m_s ** 2 / (2 * o.stroke_m)
         return o.ball_mass_kg * (accel + o.gravity_m_s2 / 2)
+
+
+class EjectorReference(_Ejector, LoopMechanism):
+    """The ejector on the numpy loop-closure protocol: the reference (``kernel: numpy``)."""
+
+    thresholds = THRESHOLDS
+    Options = EjectorOptions
+
+    def residual(self, p, u, v):
+        x, z, l = (p[:, i : i + 1] * CM for i in range(3))
+        return self.h(u, v, x, z, l)
+
+    def residual_scale(self, p):
+        return self.config.ball_radius_m ** 2  # h/R² is dimensionless
+
+    def jacobian_v(self, p, u, v):
+        x, z, l = (p[:, i : i + 1] * CM for i in range(3))
+        return self.jacobians(u, v, x, z, l)[1][..., None]
+
+    def jacobian_u(self, p, u, v):
+        x, z, l = (p[:, i : i + 1] * CM for i in range(3))
+        return self.jacobians(u, v, x, z, l)[0][..., None]
+
+    def initial_guess(self, p):
+        x, z, l = (p[:, i] * CM for i in range(3))
+        return self.start_configuration(x, z, l)[:, None]
+
+    def constraints(self, p):
+        return TINY - p[:, 2:3]  # the arm needs a length: l > 0
+
+    def checks(self, p, closure: Closure):
+        ju, jv = closure.ju[..., 0, 0], closure.jv[..., 0, 0]
+        tests = [("ju_below_eps", ju >= self.eps["ju"])]
+        if self.objective.name == "final_velocity":
+            v2 = self.speed_squared_profile(ju, jv)
+            # the ball must keep moving: u̇² > 0 everywhere after the start
+            tests.append(("ball_stalls", np.concatenate([np.ones((v2.shape[0], 1), bool), v2[:, 1:] > 0], axis=1)))
+        return tests
+
+    def objective_value(self, name, p, closure: Closure):
+        ju, jv = closure.ju[..., 0, 0], closure.jv[..., 0, 0]
+        if name == "max_torque":
+            return np.max(self.torque_profile(ju, jv), axis=1)
+        return np.sqrt(np.maximum(self.speed_squared_profile(ju, jv)[:, -1], 0.0))
 
     def torque_profile(self, ju: np.ndarray, jv: np.ndarray) -> np.ndarray:
         """|Q_P| over the stroke, eq. (19): Q_P = B_vu⁻¹ M(ü + g/2), B_vu = −J_u/J_v."""
@@ -237,6 +227,119 @@ class PlanarEjector(LoopMechanism):
         du = np.diff(self.stroke)
         cum = np.concatenate([np.zeros((accel.shape[0], 1)), np.cumsum(0.5 * (accel[:, 1:] + accel[:, :-1]) * du, axis=1)], axis=1)
         return 2 * cum
+
+    def solve_stroke(self, designs_m: np.ndarray):
+        """(v, J_u, J_v, converged, iterations), each (n, K), for designs in metres."""
+        c = self.solve(np.asarray(designs_m, dtype=float) / CM)
+        return c.v[..., 0], c.ju[..., 0, 0], c.jv[..., 0, 0], c.converged, c.iterations
+
+
+# -- the compiled engine's scalar functions (one design p = (x, z, l) in cm, one stroke point u) ----
+# c = (R², ε_ju, M(a + g/2) of max_torque, the torque of final_velocity, M, g): EjectorEngine.constants
+@jit
+def _ju_jv(u, v, x, z, l):  # pragma: no cover - compiled
+    """(J_u, J_v) of eqs. (16) and (17), in m and m², x, z, l in m."""
+    ju = 2 * u + SQRT3 * x - z + l * (SQRT3 * math.cos(v) + math.sin(v))
+    jv = l * ((-u * SQRT3 - 2 * x) * math.sin(v) + (u - 2 * z) * math.cos(v))
+    return ju, jv
+
+
+class PlanarEjector(_Ejector, EngineMechanism):
+    """The ejector on the compiled engine; ``kernel: numpy`` runs ``EjectorReference`` instead."""
+
+    thresholds = THRESHOLDS
+    Options = EjectorOptions
+    check_codes = ("ju_below_eps",)
+    # the torque |J_v/J_u|·M(a + g/2) (eq. 19), its peak; the ball's acceleration under a constant
+    # torque (eq. 21), integrated along the stroke: u̇²/2, since d(u̇²/2)/du = ü
+    reducers = ("max", "integral")
+
+    def __init__(self, objective, settings, options=None):
+        if objective == "final_velocity":  # the ball must keep moving: u̇²/2 ≥ 0 after the start
+            self.path_checks = (("ball_stalls", 1),)
+        super().__init__(objective, settings, options)
+        self.reference = EjectorReference(objective, settings, options) if self.config.kernel == "numpy" else None
+
+    def constants(self) -> np.ndarray:
+        o = self.config
+        return np.array([float(o.ball_radius_m) ** 2, self.eps["ju"], self._force_needed(), o.torque_n_m,
+                         o.ball_mass_kg, o.gravity_m_s2])
+
+    def evaluate(self, designs, need_value: bool = True):
+        if self.reference is not None:
+            return self.reference.evaluate(designs, need_value)
+        return super().evaluate(designs, need_value)
+
+    def solve_stroke(self, designs_m: np.ndarray):
+        """(v, J_u, J_v, converged, iterations), each (n, K), for designs in metres."""
+        if self.reference is not None:
+            return self.reference.solve_stroke(designs_m)
+        dm = np.atleast_2d(np.asarray(designs_m, dtype=float))
+        r = self.run(dm / CM, need_value=False)
+        v = r["v"][..., 0]
+        failed = np.zeros_like(v, dtype=bool)  # the configuration where Newton–Raphson stopped, not converged
+        nr = np.flatnonzero(r["code"] == 3)
+        failed[nr, r["where"][nr]] = True
+        x, z, l = (dm[:, i : i + 1] for i in range(3))
+        with np.errstate(invalid="ignore"):
+            ju, jv = self.jacobians(self.stroke, v, x, z, l)
+        return v, ju, jv, np.isfinite(v) & ~failed, r["iterations_at"]
+
+    # -- the compiled functions -------------------------------------------------------------
+    @staticmethod
+    def initial_guess(p, u, c, out):
+        """The pushing branch at u = 0 (closed form, the root with the larger J_u), else the arm
+        pointed at the ball (Newton–Raphson then reports the failure)."""
+        x, z, l = p[0] * CM, p[1] * CM, p[2] * CM
+        wx, wy = 0.0 * SQRT3 / 2 + x, 0.0 / 2 - z
+        rho = math.hypot(wx, wy)
+        ratio = (c[0] - l * l - rho * rho) / (2 * l * rho)
+        if abs(ratio) <= 1.0:
+            omega = math.atan2(wy, wx)
+            delta = math.acos(ratio)
+            ju1, _ = _ju_jv(0.0, omega + delta, x, z, l)
+            ju2, _ = _ju_jv(0.0, omega - delta, x, z, l)
+            out[0] = omega + delta if ju1 >= ju2 else omega - delta
+        else:
+            out[0] = math.atan2(z, -x)
+
+    @staticmethod
+    def residual(p, u, v, c, out):  # eq. (15), m²
+        x, z, l = p[0] * CM, p[1] * CM, p[2] * CM
+        a = u[0] * SQRT3 / 2 + x + l * math.cos(v[0])
+        b = u[0] / 2 - z + l * math.sin(v[0])
+        out[0] = a * a + b * b - c[0]
+
+    @staticmethod
+    def residual_scale(p, c, out):
+        out[0] = c[0]  # h/R² is dimensionless
+
+    @staticmethod
+    def jac_v(p, u, v, c, out):
+        out[0, 0] = _ju_jv(u[0], v[0], p[0] * CM, p[1] * CM, p[2] * CM)[1]
+
+    @staticmethod
+    def jac_u(p, u, v, c, out):
+        out[0, 0] = _ju_jv(u[0], v[0], p[0] * CM, p[1] * CM, p[2] * CM)[0]
+
+    @staticmethod
+    def constraints(p, c, out):
+        out[0] = TINY - p[2]  # the arm needs a length: l > 0
+
+    @staticmethod
+    def checks(p, u, v, jv, ju, c, out):  # eq. (23), J_u ≥ ε_ju, relative to ε as the conditioning's margin
+        out[0] = (ju[0, 0] - c[1]) / c[1] if c[1] > 0 else ju[0, 0] - c[1]
+
+    @staticmethod
+    def quantities(p, u, v, jv, ju, c, out):
+        out[0] = abs(jv[0, 0] / ju[0, 0]) * c[2]  # |Q_P| for the ramp, eq. (19)
+        out[1] = c[3] * abs(ju[0, 0] / jv[0, 0]) / c[4] - c[5] / 2  # ü = Q_P |B_vu| / M − g/2, eq. (21)
+
+    @staticmethod
+    def values(p, r, c, out):
+        out[0] = r[0]
+        s = 2.0 * r[1]  # u̇² at the end of the stroke
+        out[1] = math.sqrt(0.0 if s < 0.0 else s)
 
 
 def _positions(mech, design: np.ndarray, positions: int = 5) -> dict[str, np.ndarray]:
@@ -314,55 +417,3 @@ def _draw(mech, fig, designs: list[np.ndarray], titles: list[str], positions: in
         collect_legend(ax, legend)
     figure_legend(fig, legend)
     fig.subplots_adjust(left=0.06, right=0.98, top=0.88, bottom=0.25, wspace=0.15)
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def _stroke_kernel(x, z, l, stroke, v0, rr2, iter_max, tol):  # pragma: no cover - compiled
-    """Compiled continuation + Newton–Raphson along the stroke, one design at a time.
-
-    Same steps as the numpy path: eq. (11) updates on h/R², convergence when
-    |h|/R² ≤ tol in fewer than iter_max updates, predictor dv = B_vu du (eq. 8).
-    """
-    n, k = x.size, stroke.size
-    v = np.full((n, k), np.nan)
-    ju = np.full((n, k), np.nan)
-    jv = np.full((n, k), np.nan)
-    converged = np.zeros((n, k), dtype=np.bool_)
-    iterations = np.zeros((n, k), dtype=np.int64)
-    for d in range(n):
-        guess = v0[d]
-        xd, zd, ld = x[d], z[d], l[d]
-        for i in range(k):
-            u = stroke[i]
-            vv = guess
-            it = 0
-            ok = False
-            while True:
-                a = u * SQRT3 / 2 + xd + ld * np.cos(vv)
-                b = u / 2 - zd + ld * np.sin(vv)
-                h = (a * a + b * b - rr2) / rr2
-                dh = (ld * ((-u * SQRT3 - 2 * xd) * np.sin(vv) + (u - 2 * zd) * np.cos(vv))) / rr2
-                if abs(h) <= tol:
-                    ok = it < iter_max
-                    break
-                if it >= iter_max:
-                    break
-                step = h / dh
-                if not np.isfinite(step):
-                    break
-                vv = vv - step
-                it += 1
-            jud = 2 * u + SQRT3 * xd - zd + ld * (SQRT3 * np.cos(vv) + np.sin(vv))
-            jvd = ld * ((-u * SQRT3 - 2 * xd) * np.sin(vv) + (u - 2 * zd) * np.cos(vv))
-            v[d, i] = vv
-            ju[d, i] = jud
-            jv[d, i] = jvd
-            converged[d, i] = ok
-            iterations[d, i] = it
-            if not ok:
-                break
-            if i + 1 < k and jvd != 0.0:
-                guess = vv - jud / jvd * (stroke[i + 1] - u)
-            else:
-                guess = vv
-    return v, ju, jv, converged, iterations
