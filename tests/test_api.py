@@ -151,7 +151,7 @@ def test_mechanisms_command_lists_every_mechanism():
     ej = entries["ejector"]
     assert [p["name"] for p in ej["parameters"]] == ["x", "z", "l"] and ej["parameters"][0]["unit"] == "cm"
     assert {o["name"] for o in ej["objectives"]} == {"max_torque", "final_velocity"}
-    assert {t["name"] for t in ej["thresholds"]} >= {"jv", "ju"} and ej["protocol"] == "loop"
+    assert {t["name"] for t in ej["thresholds"]} >= {"jv", "ju"} and ej["protocol"] == "engine"
     assert "kernel" in {o["name"] for o in ej["options"]}
     text = CliRunner().invoke(app, ["mechanisms", "hunt"])
     assert text.exit_code == 0 and "LC [1/mm]" in text.stdout and "gdi (max, %)" in text.stdout
