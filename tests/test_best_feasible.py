@@ -173,15 +173,17 @@ def _cut(folder: Path, keep: int) -> int:
     return len(kept)
 
 
-@pytest.mark.parametrize("keep", [5, 60])
-def test_a_resumed_run_ends_with_the_same_best_feasible(past_border, tmp_path, keep):
+@pytest.mark.parametrize("after", [False, True])
+def test_a_resumed_run_ends_with_the_same_best_feasible(past_border, tmp_path, after):
     """Cut before the best feasible design was found (it is found again) and after it (it is replayed)."""
     folder, _ = past_border
     ref = read_summary(folder)
+    found = _best_feasible_row(_journal(folder))
+    keep = int(found["iteration"]) + 1 if after else 5  # the iteration just after the one that found it
     run = tmp_path / "cut"
     shutil.copytree(folder, run)
     kept = _cut(run, keep)
-    assert (ref["best_feasible"]["evaluation"] < kept) == (keep == 60)  # the two cases are the ones named
+    assert (ref["best_feasible"]["evaluation"] < kept) == after  # the two cases are the ones named
     res = runner.invoke(app, ["run", "--resume", str(run), "-q"])
     assert res.exit_code == 0, res.output
     s = read_summary(run)
