@@ -247,6 +247,7 @@ def _ju_jv(u, v, x, z, l):  # pragma: no cover - compiled
 class PlanarEjector(_Ejector, EngineMechanism):
     """The ejector on the compiled engine; ``kernel: numpy`` runs ``EjectorReference`` instead."""
 
+    name = "ejector"  # declared here too: the registered class is the one that names itself
     thresholds = THRESHOLDS
     Options = EjectorOptions
     check_codes = ("ju_below_eps",)
