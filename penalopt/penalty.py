@@ -59,6 +59,16 @@ class PenaltySettings:
     strategy: Literal["border", "death", "static", "deb"] = "border"  # strategies.py; border is the method's
 
 
+def _unpenalised(designs: np.ndarray, res: MechanismResult) -> EvaluationBatch:
+    """The records of an assessed batch before the strategy values its infeasible rows (their
+    value NaN, no border, distance 0, one model call each); cost is set after the strategy."""
+    n, dim = designs.shape
+    return EvaluationBatch(designs=designs, value=res.value.copy(), cost=np.full(n, np.nan), raw_value=res.raw_value,
+                           feasible=res.feasible, reason=res.reason, border=np.full((n, dim), np.nan),
+                           border_value=np.full(n, np.nan), distance=np.zeros(n), nr_iterations=res.nr_iterations,
+                           model_calls=np.ones(n, dtype=np.int64), margin_calls=np.zeros(n, dtype=np.int64))
+
+
 class PenalisedObjective:
     """Wraps a mechanism, its bounds and a penalty into a function of a batch of designs."""
 
