@@ -132,8 +132,8 @@ class PenaltySpec(_Strict):
     distance: Literal["scaled", "raw"] = Field("scaled", description="d measured in bound ranges (scaled) or parameter units (raw)")
     bisection_tol: float = Field(1e-6, gt=0, description="the bisection along [G, X] stops when its bracket is this short (in the distance measure)")
     max_bisections: int = Field(60, ge=1, le=200, description="cap on the bisection steps")
-    strategy: Literal["border", "death", "static", "deb"] = Field(
-        "border", description="what an infeasible design is worth: border (the method), death, static or deb (Deb's rules); docs/strategies.md")
+    strategy: Literal["border", "death", "static", "deb", "banded"] = Field(
+        "border", description="what an infeasible design is worth: border (the method), death, static, deb (Deb's rules) or banded (fixed bands by what failed); docs/strategies.md")
     reference_update: Literal["fixed", "best_feasible"] = Field(
         "fixed", description="fixed G, or G moved to the best feasible design between iterations (border strategy only)")
 

@@ -53,7 +53,7 @@ class PenaltySettings:
     distance: Literal["scaled", "raw"] = "scaled"
     bisection_tol: float = 1e-6  # stop when the bracket on [G, X] is this short (in the distance metric)
     max_bisections: int = 60
-    strategy: Literal["border", "death", "static", "deb"] = "border"  # strategies.py; border is the method's
+    strategy: Literal["border", "death", "static", "deb", "banded"] = "border"  # strategies.py; border is the method's
 
 
 @dataclass

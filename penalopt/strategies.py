@@ -44,7 +44,7 @@ import numpy as np
 if TYPE_CHECKING:  # pragma: no cover
     from .mechanisms.base import Mechanism, MechanismResult
 
-STRATEGY_NAMES = ("border", "death", "static", "deb")
+STRATEGY_NAMES = ("border", "death", "static", "deb", "banded")
 _BIG = np.finfo(float).max
 
 
@@ -133,3 +133,40 @@ def make_strategy(name: str, *, slope: float, bound: float | None, sense: float)
 def needs_bound(name: str) -> bool:
     """static and deb need a finite worst value; death falls back on ±inf."""
     return name in ("static", "deb")
+
+
+class Banded(Strategy):
+    """Fixed penalty bands by what failed, as robsynth-structdimsynth scores its parallel robots.
+
+    An infeasible design costs a decade of its own, graded inside it: outside the box 1e9–1e10,
+    a leg that cannot close (Newton–Raphson failed, or nothing computable) 1e8–1e9, a singular
+    pose (1/κ₂(J) or J_v's conditioning below ε: unreachable or a parallel singularity) 1e7–1e8,
+    a failed check or design constraint 1e6–1e7. The band is read from the reason code; the
+    position in it, floor·(1 + 9·(2/π)·atan v), from the violation v: the box excess in bound
+    ranges outside the box, else the mechanism's margin, −margin (its least over the poses and
+    tests: (1/κ₂ − ε)/ε, (c − ε)/ε, a check's margin in its unit), and 1 where it gives none.
+    Values are ``bound`` (0 if none) worsened by the band, so feasible values must stay within
+    ±1e6 of it (a GDI in %, say). J_v's conditioning alone would not do here: on a workspace
+    mechanism it passes at a parallel singularity, which only the dexterity test sees.
+    """
+
+    name = "banded"
+    CLOSURE = ("nr_not_converged", "non_finite_design", "model_error", "invalid_design")
+    SINGULAR = ("inverse_condition_below_eps", "det_jv_below_eps", "conditioning_below_eps")
+    BOX = ("below_lower", "above_upper")
+
+    def penalise(self, designs, result, bad, lower, upper, eps, value, distance) -> None:
+        codes = np.array([str(r).split("@", 1)[0] for r in result.reason[bad]], dtype=object)
+        x = designs[bad]
+        excess = (x - np.clip(x, lower, upper)) / (upper - lower)
+        box = np.where(np.isfinite(excess).all(axis=1), np.linalg.norm(np.nan_to_num(excess), axis=1), 1.0)
+        margin = result.margin[bad]
+        v = np.where(np.isin(codes, self.BOX), box, np.where(margin < 0, -margin, 1.0))
+        floor = np.select([np.isin(codes, self.BOX), np.isin(codes, self.CLOSURE), np.isin(codes, self.SINGULAR)],
+                          [1e9, 1e8, 1e7], 1e6)
+        base = self.bound if self.bound is not None else 0.0
+        value[bad] = base + self.sense * floor * (1.0 + 9.0 * (2.0 / np.pi) * np.arctan(v))
+        distance[bad] = v
+
+
+STRATEGIES[Banded.name] = Banded
