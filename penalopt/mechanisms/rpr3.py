@@ -83,6 +83,24 @@ class RPR3(WorkspaceMechanism):
     def values(p, r, c, out):  # the indices' slots (0–2) are the kernel's; size is the fourth objective
         out[3] = p[0]
 
+    # -- the drawing (penalopt plot --kind design) ----------------------------------------------
+    def home_pose(self) -> np.ndarray:
+        """The root of the workspace's tree: the pose every other one is reached from."""
+        return self.u[self.order[0]]
+
+    def geometry(self, design, pose) -> dict[str, np.ndarray]:
+        """Base joints B_k and platform joints A_k (3, 2), mm, of a design at a pose (x, y, φ°)."""
+        rb, rp, beta = (float(q) for q in design)
+        a = np.deg2rad(90.0 + 120.0 * np.arange(3))
+        base = rb * np.stack([np.cos(a), np.sin(a)], axis=1)
+        t = a + np.deg2rad(beta + pose[2])
+        joints = np.asarray(pose[:2], dtype=float) + rp * np.stack([np.cos(t), np.sin(t)], axis=1)
+        return {"base": base, "joints": joints, "centre": np.asarray(pose[:2], dtype=float)}
+
+    def draw(self, fig, designs, titles, **_):
+        """Each design at the home pose: base triangle, legs, platform, the workspace's (x, y) extent."""
+        _draw(self, fig, designs, titles)
+
 
 @jit
 def _legs(p, u, rho, ju):  # pragma: no cover - compiled
@@ -102,3 +120,50 @@ def _legs(p, u, rho, ju):  # pragma: no cover - compiled
             ju[k, 0] = ex
             ju[k, 1] = ey
             ju[k, 2] = (qx * ey - qy * ex) * DEG
+
+
+def _draw(mech: RPR3, fig, designs, titles) -> None:
+    """One panel per design: base joints and triangle, the three legs (red and dashed outside the
+    stroke [rho_min, rho_max]), the platform triangle and centre, the workspace's (x, y) box."""
+    from matplotlib.patches import Polygon, Rectangle
+
+    from ..drawing import collect_legend, figure_legend, fmt, param_text
+
+    fig.set_size_inches(13.0, 7.0)
+    axes = np.atleast_1d(fig.subplots(1, len(designs)))
+    home = mech.home_pose()
+    lo, hi = mech.u[:, :2].min(axis=0), mech.u[:, :2].max(axis=0)
+    geoms = [mech.geometry(d, home) for d in designs]
+    pts = np.vstack([np.vstack([g["base"], g["joints"]]) for g in geoms] + [lo[None], hi[None]])
+    centre, half = 0.5 * (pts.min(axis=0) + pts.max(axis=0)), 0.55 * float((pts.max(axis=0) - pts.min(axis=0)).max())
+    rho_min, rho_max = float(mech.config.rho_min), float(mech.config.rho_max)
+    legend: dict = {}
+    for ax, design, geom, title in zip(axes, designs, geoms, titles):
+        base, joints = geom["base"], geom["joints"]
+        ax.add_patch(Polygon(base, closed=True, fill=False, edgecolor="black", lw=1.2, ls=":"))
+        ax.plot(*base.T, "s", color="black", ms=7, label="base joints B_k (radius Rb)")
+        ax.add_patch(Rectangle(lo, *(hi - lo), fill=False, edgecolor="tab:purple", lw=0.9, ls="--",
+                               label=f"workspace x, y ({fmt(lo[0])}…{fmt(hi[0])} mm)"))
+        for k in range(3):
+            rho = float(np.linalg.norm(joints[k] - base[k]))
+            inside = rho_min <= rho <= rho_max
+            ax.plot(*np.array([base[k], joints[k]]).T, color="tab:blue" if inside else "tab:red", lw=3.0,
+                    ls="-" if inside else "--", label="legs (prismatic, actuated)" if inside else "leg outside its stroke")
+            ax.annotate(f"ρ{k + 1} = {fmt(rho)}", 0.5 * (base[k] + joints[k]), fontsize="x-small",
+                        xytext=(4, 4), textcoords="offset points")
+        ax.add_patch(Polygon(joints, closed=True, facecolor="tab:green", edgecolor="tab:green", alpha=0.3, lw=2.0,
+                             label="platform"))
+        ax.plot(*joints.T, "o", color="tab:green", ms=6, label="platform joints A_k (radius rp)")
+        ax.plot(*geom["centre"], "+", color="black", ms=10, label=f"home pose (φ = {fmt(home[2])}°)")
+        ax.set_xlim(centre[0] - half, centre[0] + half)
+        ax.set_ylim(centre[1] - half, centre[1] + half)
+        ax.set_aspect("equal")
+        ax.grid(True, alpha=0.3)
+        ax.set_xlabel("x [mm]")
+        ax.set_ylabel("y [mm]")
+        ax.set_title(title, fontsize="medium")
+        ax.text(0.5, -0.1, param_text(mech.parameter_names, mech.units, design), transform=ax.transAxes,
+                ha="center", va="top", fontsize="small", family="monospace")
+        collect_legend(ax, legend)
+    figure_legend(fig, legend)
+    fig.subplots_adjust(left=0.06, right=0.98, top=0.88, bottom=0.22, wspace=0.15)
