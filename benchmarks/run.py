@@ -32,6 +32,9 @@ Sections (``--only`` takes a comma-separated list of these names):
                 penalised evaluations/s at batch 10 and 200, model calls per infeasible design with a
                 boolean check and with a margin, compile time and a second run from the cache
                 (benchmarks/engine.py)
+    parallel    the parallel robots' studies (configs/rpr3.yaml, …) on the compiled engine: evaluations/s
+                of the study run end to end, and penalised evaluations/s of a batch of 200 designs
+                near G (border searches included), medians of repeats
 
 Every figure is a median over repeats where repeats are made. The machine facts and
 the load average are printed with the table, because the figures depend on both.
@@ -66,7 +69,7 @@ from benchmarks.engine import bench_engine  # noqa: E402
 from benchmarks.protocol import bench_protocol  # noqa: E402
 
 SECTIONS = ("throughput", "ga", "mainjob", "costmodel", "scaling", "ejector", "peers", "sweep", "protocol",
-            "yardstick", "cma", "border", "startup", "engine")
+            "yardstick", "cma", "border", "startup", "engine", "parallel")
 TARGET_GDI = 58.5
 
 
@@ -507,12 +510,45 @@ def bench_startup(rep: Report, quick: bool) -> None:
                     note=f"median of 5 fresh processes, fastest {fast:.3f} s; CPU (user + system) {cpu:.3f} s")
 
 
+# -- 14. parallel robots ------------------------------------------------------------------
+PARALLEL_STUDIES = ("rpr3.yaml",)  # the workspace-protocol robots' studies (docs/parallel.md)
+
+
+def bench_parallel(rep: Report, quick: bool) -> None:
+    """Each parallel robot's study on the compiled engine: the run's evaluations/s, and a batch's."""
+    from penalopt.study import run_study
+
+    sec = "14 parallel"
+    repeats = 3 if quick else 5
+    for config in PARALLEL_STUDIES:
+        name = Path(config).stem
+        warm_cache(CONFIGS / config, ["optimizer.max_evaluations=20"])  # the kernel compiled or loaded once
+        budget = ["optimizer.max_evaluations=300"] if quick else []
+        rates, calls = [], []
+        for _ in range(repeats):
+            res = run_study(hunt_study(budget, config=config), write=False)
+            rates.append(res.n_evaluations / res.wall_time_s)
+            calls.append(res.model_calls / res.wall_time_s)
+        n = res.n_evaluations
+        rep.add(sec, f"{name}: evaluations/s, `penalopt run configs/{config}`", f"{fmt_rate(statistics.median(rates))} /s",
+                note=f"median of {repeats} runs of {n} evaluations (range {fmt_rate(min(rates))}–{fmt_rate(max(rates))}); "
+                     f"{fmt_rate(statistics.median(calls))} model calls/s, border searches included")
+        study = hunt_study(config=config)
+        x = designs_near(study, 200, 0.15, seed=4)
+        study.objective(x[:2])
+        t, _, _ = median_time(lambda: study.objective(x), repeats)
+        b = study.objective(x)
+        rep.add(sec, f"{name}: penalised evaluations/s, batch of 200 near G", f"{fmt_rate(200 / t)} /s",
+                note=f"median of {repeats}; {b.feasible.mean():.0%} feasible, {b.model_calls.mean():.2f} model calls "
+                     f"per design, {study.mechanism.u.shape[0]} poses each")
+
+
 from benchmarks.cost_model import bench_border, bench_costmodel, bench_mainjob  # noqa: E402
 
 BENCHES = {"throughput": bench_throughput, "ga": bench_ga, "mainjob": bench_mainjob, "costmodel": bench_costmodel,
            "scaling": bench_scaling, "ejector": bench_ejector, "peers": bench_peers, "sweep": bench_sweep,
            "protocol": bench_protocol, "border": bench_border, "startup": bench_startup,
-           "engine": bench_engine}
+           "engine": bench_engine, "parallel": bench_parallel}
 
 
 def _register_yardsticks() -> None:
