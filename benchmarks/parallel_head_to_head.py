@@ -17,7 +17,7 @@ count: the journal records the model calls of every evaluation, and the optimise
 of later ones, so this is the run an optimiser stopped at the budget would have made. The
 measure: the best feasible GDI found within the budget.
 
-    python benchmarks/parallel_head_to_head.py [--config FILE] [--seeds 10] [--budget 1000]
+    python benchmarks/parallel_head_to_head.py [--config FILE] [--set KEY=VALUE …] [--seeds 10] [--budget 1000]
         [--checkpoints 250,500] [--optimizers cma,ga] [--strategies border,death,banded] [--markdown FILE]
 """
 
@@ -73,13 +73,14 @@ class ModelCallBudget:
         return self.spent >= self.budget
 
 
-def one_run(config: Path, optimizer: str, strategy: str, seed: int, budget: int, checkpoints: list[int]) -> dict:
+def one_run(config: Path, optimizer: str, strategy: str, seed: int, budget: int, checkpoints: list[int],
+            extra: list[str] = ()) -> dict:
     """The best feasible value within ``budget`` model calls (and within each smaller checkpoint)."""
     from penalopt.config import load_study
     from penalopt.study import build_study, run_study
 
     settings = {**OPTIMIZERS[optimizer], "max_evaluations": budget}  # at most one model call per evaluation
-    overrides = [f"seed={seed}", f"penalty.strategy={strategy}", f"optimizer={json.dumps(settings)}"]
+    overrides = [*extra, f"seed={seed}", f"penalty.strategy={strategy}", f"optimizer={json.dumps(settings)}"]
     study = build_study(load_study(config, overrides), file=str(config))
     meter = study.objective = ModelCallBudget(study.objective, budget)
     t0 = time.perf_counter()
@@ -143,6 +144,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--config", type=Path, default=CONFIG, help="a single-objective study file")
     parser.add_argument("--seeds", type=int, default=10)
     parser.add_argument("--budget", type=int, default=1000, help="model calls per run")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a field of the study, as penalopt run --set (repeatable)")
     parser.add_argument("--checkpoints", default="250,500", help="smaller budgets also tabulated (medians), from the same runs")
     parser.add_argument("--optimizers", default=",".join(OPTIMIZERS))
     parser.add_argument("--strategies", default=",".join(STRATEGIES))
@@ -161,14 +164,14 @@ def main(argv: list[str] | None = None) -> int:
         for strat in strategies:
             runs = rows[(opt, strat)] = []
             for seed in range(1, args.seeds + 1):
-                r = one_run(args.config, opt, strat, seed, args.budget, checkpoints)
+                r = one_run(args.config, opt, strat, seed, args.budget, checkpoints, args.set)
                 runs.append(r)
                 g = r["g"]
                 print(f"{opt:4s} {strat:7s} seed {seed:2d}: best {r['best']:.4f}  evaluations {r['evaluations']:5d}  "
                       f"feasible {r['feasible_share']:4.0%}  {r['wall']:.1f} s", flush=True)
     wall = time.perf_counter() - t_all
     text = table(rows, args.budget, checkpoints, "%")
-    text += (f"\n{args.config.name}: {args.seeds} seeds, {args.budget} model calls per run, f(G) = {g:.3f} %; "
+    text += (f"\n{args.config.name}{''.join(f' --set {o}' for o in args.set)}: {args.seeds} seeds, {args.budget} model calls per run, f(G) = {g:.3f} %; "
              f"{wall:.0f} s in all (load {load0} at the start, {load_text()} at the end)\n")
     print("\n" + text)
     if args.markdown:
