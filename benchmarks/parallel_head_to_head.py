@@ -103,7 +103,8 @@ def one_run(config: Path, optimizer: str, strategy: str, seed: int, budget: int,
 
     within = calls <= budget
     return {"best": best_within(budget), "at": {n: best_within(n) for n in checkpoints},
-            "evaluations": int(within.sum()), "feasible_share": float((feasible & within).sum() / max(within.sum(), 1)),
+            "evaluations": int(within.sum()), "model_calls": int(calls[within][-1]) if within.any() else 0,
+            "spent": meter.spent, "feasible_share": float((feasible & within).sum() / max(within.sum(), 1)),
             "wall": wall, "g": float(result.summary["reference"]["value"])}
 
 
