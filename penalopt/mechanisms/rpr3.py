@@ -143,7 +143,7 @@ def _draw(mech: RPR3, fig, designs, titles) -> None:
         ax.add_patch(Polygon(base, closed=True, fill=False, edgecolor="black", lw=1.2, ls=":"))
         ax.plot(*base.T, "s", color="black", ms=7, label="base joints B_k (radius Rb)")
         ax.add_patch(Rectangle(lo, *(hi - lo), fill=False, edgecolor="tab:purple", lw=0.9, ls="--",
-                               label=f"workspace x, y ({fmt(lo[0])}…{fmt(hi[0])} mm)"))
+                               label=f"workspace: x {fmt(lo[0])}…{fmt(hi[0])}, y {fmt(lo[1])}…{fmt(hi[1])} mm"))
         for k in range(3):
             rho = float(np.linalg.norm(joints[k] - base[k]))
             inside = rho_min <= rho <= rho_max
