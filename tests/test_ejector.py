@@ -136,7 +136,7 @@ def test_jacobians_match_central_differences_of_h():
     u = rng.uniform(0, L, n)
     v = rng.uniform(-np.pi, np.pi, n)
     x, z, l = rng.uniform([-0.1, 0.0, 0.02], [0.1, 0.2, 0.2], (n, 3)).T
-    ju, jv = mech.jacobians(u, v, x, z, l)
+    ju, jv = mech.jacobian_pair(u, v, x, z, l)
     step = 1e-6
     fd_u = (mech.h(u + step, v, x, z, l) - mech.h(u - step, v, x, z, l)) / (2 * step)
     fd_v = (mech.h(u, v + step, x, z, l) - mech.h(u, v - step, x, z, l)) / (2 * step)
@@ -148,7 +148,7 @@ def test_jacobians_match_central_differences_of_h():
     x0, z0, l0 = EJECTOR_G * CM
     for uu in (0.0, 0.1, 0.2):
         for root_v, root_jv, root_ju in intersections(uu, x0, z0, l0):
-            ju_m, jv_m = mech.jacobians(uu, root_v, x0, z0, l0)
+            ju_m, jv_m = mech.jacobian_pair(uu, root_v, x0, z0, l0)
             assert ju_m == pytest.approx(root_ju, abs=1e-12)  # O(0.1 m) terms, round-off only
             assert jv_m == pytest.approx(root_jv, abs=1e-12)
 
@@ -159,7 +159,7 @@ def test_coupling_matrix_is_the_slope_of_the_closed_form_arm_angle(design):
     x, z, l = design * CM
     us = np.linspace(0.01, 0.19, 7)
     v, jv, ju = pushing_branch(x, z, l, us)
-    bvu = -np.array([np.divide(*mech.jacobians(uu, vv, x, z, l)) for uu, vv in zip(us, v)])  # −J_u/J_v
+    bvu = -np.array([np.divide(*mech.jacobian_pair(uu, vv, x, z, l)) for uu, vv in zip(us, v)])  # −J_u/J_v
     step = 1e-6
     vp, _, _ = pushing_branch(x, z, l, us + step)
     vm, _, _ = pushing_branch(x, z, l, us - step)

@@ -124,7 +124,7 @@ class _Ejector:
         return a**2 + b**2 - float(self.config.ball_radius_m) ** 2
 
     @staticmethod
-    def jacobians(u, v, x, z, l):
+    def jacobian_pair(u, v, x, z, l):
         """(J_u, J_v) of eqs. (16) and (17), in m and m²."""
         ju = 2 * u + SQRT3 * x - z + l * (SQRT3 * np.cos(v) + np.sin(v))
         jv = l * ((-u * SQRT3 - 2 * x) * np.sin(v) + (u - 2 * z) * np.cos(v))
@@ -155,8 +155,8 @@ class _Ejector:
         """
         with np.errstate(invalid="ignore", divide="ignore"):
             v1, v2, exists = self.closed_form(0.0, x, z, l)
-            ju1, _ = self.jacobians(0.0, v1, x, z, l)
-            ju2, _ = self.jacobians(0.0, v2, x, z, l)
+            ju1, _ = self.jacobian_pair(0.0, v1, x, z, l)
+            ju2, _ = self.jacobian_pair(0.0, v2, x, z, l)
         v = np.where(ju1 >= ju2, v1, v2)
         towards_ball = np.arctan2(z, -x)
         return np.where(exists, v, towards_ball)
@@ -184,11 +184,11 @@ class EjectorReference(_Ejector, LoopMechanism):
 
     def jacobian_v(self, p, u, v):
         x, z, l = (p[:, i : i + 1] * CM for i in range(3))
-        return self.jacobians(u, v, x, z, l)[1][..., None]
+        return self.jacobian_pair(u, v, x, z, l)[1][..., None]
 
     def jacobian_u(self, p, u, v):
         x, z, l = (p[:, i : i + 1] * CM for i in range(3))
-        return self.jacobians(u, v, x, z, l)[0][..., None]
+        return self.jacobian_pair(u, v, x, z, l)[0][..., None]
 
     def initial_guess(self, p):
         x, z, l = (p[:, i] * CM for i in range(3))
@@ -284,7 +284,7 @@ class PlanarEjector(_Ejector, EngineMechanism):
         failed[nr, r["where"][nr]] = True
         x, z, l = (dm[:, i : i + 1] for i in range(3))
         with np.errstate(invalid="ignore"):
-            ju, jv = self.jacobians(self.stroke, v, x, z, l)
+            ju, jv = self.jacobian_pair(self.stroke, v, x, z, l)
         return v, ju, jv, np.isfinite(v) & ~failed, r["iterations_at"]
 
     # -- the compiled functions -------------------------------------------------------------

@@ -105,6 +105,16 @@ class HuntWorkspace(WorkspaceMechanism):
         out[:, :] = 0.0
 
     @staticmethod
+    def jacobians(p, u, v, c, h, jv, ju):  # h and J_v from one pass over the legs (the engine's Newton steps)
+        t = np.empty((6, 12))
+        _terms(p, u, v, c, t)
+        jv[:, :] = 0.0
+        ju[:, :] = 0.0
+        for i in range(6):
+            h[i] = t[i, 9]
+            jv[i, i] = t[i, 10]
+
+    @staticmethod
     def conditioning_measure(p, u, v, jv, ju, c):  # hunt.py's normalised det: ∏ |cos γ_i| over the legs
         t = np.empty((6, 12))
         _terms(p, u, v, c, t)
