@@ -514,7 +514,7 @@ def bench_startup(rep: Report, quick: bool) -> None:
 
 
 # -- 14. parallel robots ------------------------------------------------------------------
-PARALLEL_STUDIES = ("rpr3.yaml",)  # the workspace-protocol robots' studies (docs/parallel.md)
+PARALLEL_STUDIES = ("rpr3.yaml", "gough-stewart.yaml")  # the workspace-protocol robots' studies (docs/parallel.md)
 
 
 def bench_parallel(rep: Report, quick: bool) -> None:
