@@ -1,6 +1,6 @@
 """The 6-UPS Gough–Stewart platform on the workspace protocol, against exact results.
 
-The independent model below follows the conventions of docs/parallel-gough-stewart.md with
+The independent model below follows the conventions of docs/parallel.md with
 numpy and scipy's Rotation (none of the robot's compiled code): the cubic configuration's
 leg lengths and κ₂, the leg lengths at random poses, the twist Jacobian by finite differences
 along small rotations about the world axes, and 1/κ₂ through the CLI at one pose.
@@ -312,7 +312,7 @@ def independent_gdi(design, options: dict) -> tuple[float, bool]:
     return 100 * float(np.mean(inv)), inside
 
 
-# the optimum of `penalopt run configs/gough-stewart.yaml` (seed 1), as docs/parallel-gough-stewart.md gives it
+# the optimum of `penalopt run configs/gough-stewart.yaml` (seed 1), as docs/parallel.md gives it
 OPTIMUM = {"Rb": 199.518, "Rp": 110.805, "ab": 10.021, "ap": 10.005, "H": 164.015}
 OPTIMUM_GDI = 54.360  # %
 

@@ -12,7 +12,7 @@ six leg lengths ρ_i = |A_i − B_i| (residual |A_i − B_i| − ρ_i, J_v = −
 The kinematic Jacobian is the twist Jacobian: ρ̇_i = s_iᵀ ṫ + ((R p_i) × s_i)ᵀ ω, with s_i the unit
 leg vector and ω the platform's angular velocity. It is not ∂ρ/∂(rx, ry, rz) (the engine's
 default, −J_v⁻¹ J_u) away from zero rotation, where ω = E(rx, ry, rz)·(ṙx, ṙy, ṙz), so the robot
-gives it as ``kinematic_jacobian``. docs/parallel-gough-stewart.md.
+gives it as ``kinematic_jacobian``. docs/parallel.md.
 """
 
 from __future__ import annotations
