@@ -17,7 +17,7 @@ from pydantic import Field
 
 from ..engine.build import jit
 from ..engine.workspace import INDEX_OBJECTIVES, Grid, WorkspaceMechanism, WorkspaceOptions
-from .base import Objective, Parameter, Threshold
+from .base import Capabilities, Objective, Parameter, Threshold
 
 DEG = math.pi / 180.0
 
@@ -39,6 +39,7 @@ class RPR3(WorkspaceMechanism):
     pose = (("x", "mm"), ("y", "mm"), ("phi", "deg"))
     objectives = {**INDEX_OBJECTIVES,
                   "size": Objective("size", "min", "mm", "radius of the base joints' circle, Rb")}
+    capabilities = Capabilities(drawing=True)
     front_objectives = ("gdi", "size")  # dexterity against size (workspace_fraction needs another region)
     n_dependent = 3
     det_threshold = Threshold("det", "-", 1e-9, "|det J_v| = 1 (J_v = −I): the legs are never singular")
