@@ -35,6 +35,7 @@ from .errors import PenaloptError
 # The built-in classes of each registry (by its entry-point group): name → "module:attribute".
 BUILT_IN: dict[str, dict[str, str]] = {
     "penalopt.mechanisms": {
+        "delta": "penalopt.mechanisms.delta:Delta",
         "ejector": "penalopt.mechanisms.ejector:PlanarEjector",
         "hunt": "penalopt.mechanisms.hunt:HuntPlatform",
         "planar": "penalopt.mechanisms.planar:PlanarLinkage",
