@@ -111,7 +111,7 @@ def test_isotropic_pose_has_condition_one():
     assert res.feasible[0]
     assert abs(res.value[0] - 1.0) < 1e-5
     assert res.value[0] == pytest.approx(inverse_condition(fd_jacobian([200, 50, 300, 551.135], [0, 0, -318.198])),
-                                         abs=1e-7)  # FD's error, 1e-13 relative, is far below
+                                         abs=1e-8)  # FD's error, about 1e-10 of |J|, is far below
 
 
 # -- the inverse kinematics and J against the closed form ---------------------------------------
@@ -137,7 +137,7 @@ def test_inverse_kinematics_follows_the_elbow_out_root(random_poses):
             s, t = forearm_and_tangent(design, pose, r["v"][d, i])
             jtheta = np.einsum("ki,ki->k", s, t)
             assert np.all(jtheta > 0)  # elbow-out, as the module defines it
-            # 1e-8 rad: Newton stops at |h| ≤ 1e-10, h ≈ (|s| − Lb)/La, so θ is off by 1e-10/cos∠ (≥ 0.05 here)
+            # 1e-8 rad: Newton stops at |h| ≤ 1e-10, h ≈ (|s| − Lb)/La, so θ is off by ~1e-10/cos∠ (cos∠ ≥ 0.35 here)
             which = np.argmin(np.abs(wrapped(roots - r["v"][d, i])), axis=0)
             np.testing.assert_allclose(wrapped(roots[which, range(3)] - r["v"][d, i]), 0.0, atol=1e-8)
             # the other root closes the leg too, on the other branch: its elbow is inside (J_θ < 0)
@@ -159,8 +159,8 @@ def test_kinematic_jacobian_is_the_derivative_of_the_closed_form(random_poses):
             Delta.jac_u(design, pose, theta, c, ju)
             jac = -np.linalg.solve(jv, ju)
             fd = fd_jacobian(design, pose)
-            # 1e-7 of |J|: the FD error (≤ 1e-10 relative) and Newton-free exact θ leave only that
-            np.testing.assert_allclose(jac, fd, atol=1e-7 * np.abs(fd).max())
+            # 1e-8 of |J|: the FD error is about 1e-10 of it (θ here is the closed form's, no Newton)
+            np.testing.assert_allclose(jac, fd, atol=1e-8 * np.abs(fd).max())
             # and the residual's own derivatives, by central differences on it
             h0 = np.empty(3)
             for j in range(3):
@@ -169,7 +169,7 @@ def test_kinematic_jacobian_is_the_derivative_of_the_closed_form(random_poses):
                 hp, hm = np.empty(3), np.empty(3)
                 Delta.residual(design, pose, theta + dv, c, hp)
                 Delta.residual(design, pose, theta - dv, c, hm)
-                np.testing.assert_allclose((hp - hm) / 2e-6, jv[:, j], atol=1e-8)  # FD error ~ 1e-12/1e-6
+                np.testing.assert_allclose((hp - hm) / 2e-6, jv[:, j], atol=1e-8)  # FD: rounding 1e-10, truncation 1e-12
             Delta.residual(design, pose, theta, c, h0)
             np.testing.assert_allclose(h0, 0.0, atol=1e-13)  # the closed form closes the legs
 
@@ -188,7 +188,7 @@ def test_gdi_of_the_study_at_G_is_the_closed_form_mean():
     r = mech.run(G[None])
     assert r["feasible"][0]
     names = list(mech.objectives)
-    # 1e-6: the FD Jacobians' error (≤ 1e-10 relative) and Newton's tolerance, far below
+    # 1e-6 %: the FD Jacobians' error (about 1e-10 of |J|) and Newton's tolerance are far below
     assert r["raw"][0, names.index("gdi")] == pytest.approx(100.0 * ik.mean(), abs=1e-6)
     assert r["raw"][0, names.index("worst_inverse_condition")] == pytest.approx(ik.min(), abs=1e-8)
 
@@ -230,7 +230,7 @@ def test_cli_evaluate_gives_the_inverse_condition_at_one_pose():
     record = json.loads(done.stdout)
     assert record["feasible"] is True
     want = inverse_condition(fd_jacobian(list(design.values()), pose))
-    assert record["value"] == pytest.approx(want, abs=1e-8)  # FD's error ≤ 1e-10 relative
+    assert record["value"] == pytest.approx(want, abs=1e-8)  # FD's error, about 1e-10 of |J|
 
 
 # -- the shipped study, short ------------------------------------------------------------------
