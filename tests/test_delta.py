@@ -248,3 +248,30 @@ def test_short_run_beats_G_and_evaluate_reproduces_it(tmp_path):
     record = json.loads(again.stdout)
     assert record["feasible"] is True
     assert record["value"] == pytest.approx(best["value"], rel=1e-12)  # the same kernel on the same machine
+    drawn = runner.invoke(app, ["plot", str(out), "--kind", "design", "--out", str(tmp_path / "fig")])
+    assert drawn.exit_code == 0, drawn.output
+    assert len(list((tmp_path / "fig").glob("*design*.png"))) == 1
+
+
+def test_drawing_puts_the_elbows_of_the_closed_form():
+    # the drawing's arms end at the elbows of the independent closed form at the home pose, and a
+    # leg that cannot close there is drawn as such
+    from penalopt.drawing import figure
+
+    mech = mechanism(workspace={"grid": {"x": [-50.0, 50.0, 50.0], "y": [0.0], "z": [-450.0, -350.0, 50.0]}})
+    home = mech.home_pose()
+    np.testing.assert_allclose(home, [0.0, 0.0, -400.0])
+    short = np.array([200.0, 50.0, 300.0, 100.0])  # Lb too short to reach 400 mm below the base
+    fig = figure(13.0, 7.6)
+    mech.draw(fig, [G, short], ["G", "short"])
+    axes = fig.get_axes()
+    assert len(axes) == 2
+    theta = elbow_out(G, home)
+    az = 2.0 * np.pi * np.arange(3) / 3.0
+    uk = np.stack([np.cos(az), np.sin(az), np.zeros(3)], axis=1)
+    elbows = (G[0] + G[2] * np.cos(theta))[:, None] * uk - (G[2] * np.sin(theta))[:, None] * np.array([0, 0, 1.0])
+    arms = [ln for ln in axes[0].get_lines() if ln.get_color() == "tab:blue"]
+    ends = np.array([np.array(ln.get_data_3d())[:, 1] for ln in arms])
+    np.testing.assert_allclose(ends, elbows, atol=1e-9)  # the same closed form, up to rounding
+    labels = [ln.get_label() for ln in axes[1].get_lines()]
+    assert "leg does not close at home" in labels and not any(ln.get_color() == "tab:blue" for ln in axes[1].get_lines())
