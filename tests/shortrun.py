@@ -7,7 +7,7 @@ from pathlib import Path
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 SHIPPED = sorted(p.name for p in CONFIGS.glob("*.yaml"))
-BUDGET = {"ejector": 200, "hunt": 40, "fourbar": 200, "jansen": 100, "strider": 100}  # evaluations per short run
+BUDGET = {"ejector": 200, "hunt": 40, "fourbar": 200, "jansen": 100, "strider": 100, "delta": 60}  # evaluations per short run
 
 
 def journal_digest(folder: Path) -> str:

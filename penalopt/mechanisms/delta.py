@@ -195,10 +195,10 @@ def _draw(mech, fig, designs, titles) -> None:
         ax.set_ylim(centre[1] - half, centre[1] + half)
         ax.set_zlim(centre[2] - half, centre[2] + half)
         ax.set_box_aspect((1, 1, 1))
-        ax.view_init(elev=14, azim=-62)
+        ax.view_init(elev=16, azim=-78)
         ax.set_xlabel("x [mm]")
         ax.set_ylabel("y [mm]")
-        ax.set_zlabel("z [mm]")
+        ax.set_zlabel("z [mm]", labelpad=10)
         ax.set_title(title, fontsize="medium")
         ax.text2D(0.5, -0.04, param_text(mech.parameter_names, mech.units, design), transform=ax.transAxes,
                   ha="center", va="top", fontsize="x-small", family="monospace")
