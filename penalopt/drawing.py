@@ -63,3 +63,38 @@ def param_text(names: Sequence[str], units: dict[str, str], x: np.ndarray, per_l
 
 def fmt(x: Any, digits: int = 4) -> str:
     return fmt_number(x, digits)
+
+
+def cube_view(ax, centre, half: float, elev: float, azim: float, labels: Sequence[str]) -> None:
+    """A 3-D panel with equal axes: the cube of half-side ``half`` about ``centre``, seen from (elev, azim)."""
+    ax.set_xlim(centre[0] - half, centre[0] + half)
+    ax.set_ylim(centre[1] - half, centre[1] + half)
+    ax.set_zlim(centre[2] - half, centre[2] + half)
+    ax.set_box_aspect((1, 1, 1))
+    ax.view_init(elev=elev, azim=azim)
+    ax.set_xlabel(labels[0])
+    ax.set_ylabel(labels[1])
+    ax.set_zlabel(labels[2])
+
+
+def design_caption(ax, mech, design, title: str, legend: dict) -> None:
+    """A design panel's title, its parameters below it, and its legend entries gathered."""
+    ax.set_title(title, fontsize="medium")
+    ax.text2D(0.5, -0.04, param_text(mech.parameter_names, mech.units, design), transform=ax.transAxes, ha="center",
+              va="top", fontsize="x-small", family="monospace")
+    collect_legend(ax, legend)
+
+
+def draw_legs(ax, pivots, knees, joints, closable, names: Sequence[str]) -> None:
+    """A parallel robot's legs, pivot → knee (the driven link) → platform joint, with the pivots and
+    joints marked; a leg that cannot close is a dashed line from pivot to joint. ``names``: the
+    legend's words for the driven links, the distal links and a leg that does not close."""
+    first_open = int(np.argmin(closable)) if not np.all(closable) else -1
+    for i, (a, c, p) in enumerate(zip(pivots, knees, joints)):
+        if closable[i]:
+            ax.plot(*np.array([a, c]).T, color="tab:blue", lw=2.5, label=names[0] if i == 0 else None)
+            ax.plot(*np.array([c, p]).T, color="tab:orange", lw=1.8, label=names[1] if i == 0 else None)
+        else:
+            ax.plot(*np.array([a, p]).T, color="tab:red", lw=1.0, ls="--", label=names[2] if i == first_open else None)
+    ax.scatter(*np.asarray(pivots).T, color="black", s=14)
+    ax.scatter(*np.asarray(joints).T, color="tab:green", s=14)

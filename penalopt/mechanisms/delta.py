@@ -158,7 +158,7 @@ def _box_edges(lo: np.ndarray, hi: np.ndarray) -> list[np.ndarray]:
 
 
 def _draw(mech, fig, designs, titles) -> None:
-    from ..drawing import collect_legend, figure_legend, param_text
+    from ..drawing import cube_view, design_caption, draw_legs, figure_legend
 
     fig.set_size_inches(13.0, 7.6)
     pose = mech.home_pose()
@@ -177,31 +177,13 @@ def _draw(mech, fig, designs, titles) -> None:
         ax.plot(*base.T, color="black", lw=1.2, label="base (arm pivots, radius R)")
         plat = pose + design[1] * ring
         ax.plot(*plat.T, color="tab:green", lw=2.0, label="platform (radius r) at home")
-        first_open = int(np.argmin(geom["closable"])) if not geom["closable"].all() else -1
-        for k in range(3):
-            a, e, j = geom["pivots"][k], geom["elbows"][k], geom["joints"][k]
-            if geom["closable"][k]:
-                ax.plot(*np.array([a, e]).T, color="tab:blue", lw=2.5, label="arms (La)" if k == 0 else None)
-                ax.plot(*np.array([e, j]).T, color="tab:orange", lw=1.8, label="forearms (Lb)" if k == 0 else None)
-            else:
-                ax.plot(*np.array([a, j]).T, color="tab:red", lw=1.0, ls="--",
-                        label="leg does not close at home" if k == first_open else None)
-        ax.scatter(*geom["pivots"].T, color="black", s=14)
-        ax.scatter(*geom["joints"].T, color="tab:green", s=14)
+        draw_legs(ax, geom["pivots"], geom["elbows"], geom["joints"], geom["closable"],
+                  ("arms (La)", "forearms (Lb)", "leg does not close at home"))
         for i, edge in enumerate(_box_edges(lo_ws, hi_ws)):
             ax.plot(*edge.T, color="tab:purple", lw=0.8, ls=":",
                     label=f"required workspace ({len(mech.u)} poses)" if i == 0 else None)
-        ax.set_xlim(centre[0] - half, centre[0] + half)
-        ax.set_ylim(centre[1] - half, centre[1] + half)
-        ax.set_zlim(centre[2] - half, centre[2] + half)
-        ax.set_box_aspect((1, 1, 1))
-        ax.view_init(elev=16, azim=-78)
-        ax.set_xlabel("x [mm]")
-        ax.set_ylabel("y [mm]")
-        ax.set_zlabel("z [mm]", labelpad=10)
-        ax.set_title(title, fontsize="medium")
-        ax.text2D(0.5, -0.04, param_text(mech.parameter_names, mech.units, design), transform=ax.transAxes,
-                  ha="center", va="top", fontsize="x-small", family="monospace")
-        collect_legend(ax, legend)
+        cube_view(ax, centre, half, 16, -78, ("x [mm]", "y [mm]", "z [mm]"))
+        ax.zaxis.labelpad = 10
+        design_caption(ax, mech, design, title, legend)
     figure_legend(fig, legend)
     fig.subplots_adjust(left=0.02, right=0.98, top=0.9, bottom=0.17, wspace=0.05)

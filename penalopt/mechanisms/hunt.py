@@ -454,7 +454,7 @@ def _draw(mech, fig, designs: list[np.ndarray], titles: list[str]) -> None:
     """Figure 7: each design at the home pose, with the workspace cube (one 3D panel each)."""
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    from ..drawing import collect_legend, figure_legend, fmt, param_text
+    from ..drawing import cube_view, design_caption, draw_legs, figure_legend, fmt
 
     fig.set_size_inches(13.0, 7.6)
     side = float(mech.options.get("cube_side_mm", 0.0))
@@ -472,33 +472,16 @@ def _draw(mech, fig, designs: list[np.ndarray], titles: list[str]) -> None:
         ax.plot(plat[:, 0], plat[:, 1], plat[:, 2], color="tab:green", lw=2.0, label="platform (spherical joints)")
         ax.add_collection3d(Poly3DCollection([plat[:-1]], facecolor="tab:green", edgecolor="none", alpha=0.15))
         axis_len = 0.25 * design[1]
-        first_open = int(np.argmin(geom["closable"])) if not geom["closable"].all() else -1
         for i in range(6):
-            a, e, c, p = geom["pivots"][i], geom["axes"][i], geom["tips"][i], geom["joints"][i]
+            a, e = geom["pivots"][i], geom["axes"][i]
             ends = np.array([a - axis_len * e, a + axis_len * e])
             ax.plot(ends[:, 0], ends[:, 1], ends[:, 2], color="0.55", lw=1.0, label="actuator axes" if i == 0 else None)
-            if geom["closable"][i]:
-                ax.plot(*np.array([a, c]).T, color="tab:blue", lw=2.5, label="cranks (LI)" if i == 0 else None)
-                ax.plot(*np.array([c, p]).T, color="tab:orange", lw=1.8, label="rods (LS)" if i == 0 else None)
-            else:
-                ax.plot(*np.array([a, p]).T, color="tab:red", lw=1.0, ls="--",
-                        label="leg does not close at the home pose" if i == first_open else None)
-        ax.scatter(*geom["pivots"].T, color="black", s=14)
-        ax.scatter(*geom["joints"].T, color="tab:green", s=14)
+        draw_legs(ax, geom["pivots"], geom["tips"], geom["joints"], geom["closable"],
+                  ("cranks (LI)", "rods (LS)", "leg does not close at the home pose"))
         if side > 0:
             for j, edge in enumerate(_cube_edges(np.array([0.0, 0.0, design[0]]), side)):
                 ax.plot(*edge.T, color="tab:purple", lw=0.8, ls=":", label=f"workspace cube ({fmt(side)} mm)" if j == 0 else None)
-        ax.set_xlim(centre[0] - half, centre[0] + half)
-        ax.set_ylim(centre[1] - half, centre[1] + half)
-        ax.set_zlim(centre[2] - half, centre[2] + half)
-        ax.set_box_aspect((1, 1, 1))
-        ax.view_init(elev=18, azim=-58)
-        ax.set_xlabel("X [mm]")
-        ax.set_ylabel("Y [mm]")
-        ax.set_zlabel("Z [mm]")
-        ax.set_title(title, fontsize="medium")
-        ax.text2D(0.5, -0.04, param_text(mech.parameter_names, mech.units, design), transform=ax.transAxes, ha="center", va="top",
-                  fontsize="x-small", family="monospace")
-        collect_legend(ax, legend)
+        cube_view(ax, centre, half, 18, -58, ("X [mm]", "Y [mm]", "Z [mm]"))
+        design_caption(ax, mech, design, title, legend)
     figure_legend(fig, legend)
     fig.subplots_adjust(left=0.02, right=0.98, top=0.9, bottom=0.17, wspace=0.05)
