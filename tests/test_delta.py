@@ -233,6 +233,14 @@ def test_cli_evaluate_gives_the_inverse_condition_at_one_pose():
     assert record["value"] == pytest.approx(want, abs=1e-8)  # FD's error, about 1e-10 of |J|
 
 
+def test_arm_travel_must_be_an_interval():
+    result = runner.invoke(app, ["validate", str(STUDY), "--set", "mechanism.options.theta_min=80",
+                                 "--set", "mechanism.options.theta_max=60"])
+    assert result.exit_code == 2
+    assert "mechanism.options.theta_max" in result.output and "greater than theta_min" in result.output
+    assert len(result.output.strip().splitlines()) == 1
+
+
 # -- the shipped study, short ------------------------------------------------------------------
 def test_short_run_beats_G_and_evaluate_reproduces_it(tmp_path):
     out = tmp_path / "run"

@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from ..engine.build import jit
 from ..engine.workspace import Grid, WorkspaceMechanism, WorkspaceOptions
@@ -39,6 +39,14 @@ class DeltaOptions(WorkspaceOptions):
     theta_min: float = Field(-90.0, ge=-180.0, le=180.0, description="highest arm angle, deg (θ downward from the base plane)")
     theta_max: float = Field(90.0, ge=-180.0, le=180.0, description="lowest arm angle, deg")
     reach_max: float = Field(math.inf, gt=0, description="largest R + La, mm: the arms' swept circle fits the frame")
+
+    @field_validator("theta_max")
+    @classmethod
+    def _above_min(cls, v, info):
+        lo = info.data.get("theta_min")
+        if lo is not None and not v > lo:
+            raise ValueError(f"must be greater than theta_min ({lo}°)")
+        return v
 
 
 class Delta(WorkspaceMechanism):
