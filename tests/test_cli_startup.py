@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 
 from conftest import REPO, study_with
+from penalopt.registry import BUILT_IN
 
 HEAVY = ("scipy", "pandas", "numba", "cma", "matplotlib", "dask")
 SCRIPT = Path(sys.executable).parent / "penalopt"
@@ -109,7 +110,8 @@ def test_validate_reports_schema_errors_before_loading_a_mechanism(tmp_path):
     out = _fresh(_run_main(["validate", str(path)]))
     assert out["code"] == 2 and out["heavy"] == []
     assert f"{path}: mechanism.name: unknown mechanism 'hnut' (did you mean 'hunt'?)" in out["stderr"]
-    assert "available: ejector, hunt, planar" in out["stderr"]
+    listed = out["stderr"].split("available: ")[1].split(" (or ")[0].split(", ")
+    assert listed == sorted(BUILT_IN["penalopt.mechanisms"])  # every built-in name, in order
 
 
 def test_validate_still_names_an_unknown_optimizer_and_builds_a_good_study(tmp_path):
