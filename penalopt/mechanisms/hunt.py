@@ -332,7 +332,7 @@ class HuntPlatform(Mechanism):
         chunk = max(1, int(self.options["chunk_designs"]))
         for start in range(0, n, chunk):
             sl = slice(start, min(n, start + chunk))
-            self._evaluate_chunk(designs[sl], out, sl, need_value)
+            _numpy_chunk(self, designs[sl], out, sl, need_value)
         return out
 
     def _evaluate_compiled(self, designs: np.ndarray, need_value: bool, probe: np.ndarray | None = None) -> MechanismResult:
@@ -397,43 +397,44 @@ class HuntPlatform(Mechanism):
         with _KERNEL_LOCK:
             return kernel(designs, ws.offsets, ws.rotations, float(self.eps["det"]))
 
-    def _evaluate_chunk(self, designs: np.ndarray, out: MechanismResult, sl: slice, need_value: bool = True) -> None:
-        ws = self.workspace
-        n = designs.shape[0]
-        geom = leg_geometry(designs)
-        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            phi, converged, iterations = self.solve_closure(designs, geom)
-            s, c, rvec, ec, trans = self.jacobian_terms(designs, geom, phi)
-            norm = np.linalg.norm(s, axis=-1) * np.linalg.norm(ec, axis=-1)
-            cosines = np.abs(trans) / norm
-            det_norm = np.prod(np.where(np.isfinite(cosines), cosines, 0.0), axis=-1)  # (n, P)
-        det_ok = converged & (det_norm >= self.eps["det"])
-        tests = [("nr_not_converged", converged), ("det_jv_below_eps", det_ok)]
-        ok_all = converged & det_ok
-        feasible = ok_all.all(axis=1) & np.all(np.isfinite(designs), axis=1)
-        reason = np.full(n, "", dtype=object)
-        order = ws.order
-        for i in np.flatnonzero(~feasible):
-            # the first failing pose met by the continuation (home outward), as the kernel reports it
-            bad = order[np.flatnonzero(~ok_all[i][order])]
-            if bad.size == 0:
-                reason[i] = "non_finite_design"
-                continue
-            j = int(bad[0])
-            code = tests[0][0] if not converged[i, j] else tests[1][0]
-            reason[i] = f"{code}@{ws.labels[j]}"
-        assembled = converged.all(axis=1)
-        raw = np.full(n, np.nan)
-        if need_value and assembled.any():
-            a_inv = self.inverse_jacobian(s[assembled], rvec[assembled], trans[assembled])
-            inv_kappa = self.inverse_condition(a_inv, designs[assembled, 9])
-            raw[assembled] = 100.0 * inv_kappa.mean(axis=1)  # eq. (26), in %
-        out.feasible[sl] = feasible
-        out.raw_value[sl] = raw
-        out.value[sl] = np.where(feasible, raw, np.nan)
-        out.reason[sl] = reason
-        out.nr_iterations[sl] = iterations.sum(axis=1)
-        out.conditioning[sl] = np.where(converged.all(axis=1), det_norm.min(axis=1), np.nan)
+def _numpy_chunk(mech: HuntPlatform, designs: np.ndarray, out: MechanismResult, sl: slice, need_value: bool = True) -> None:
+    """The numpy reference path (mechanism.options.kernel: numpy) on one chunk of designs, into out[sl]."""
+    ws = mech.workspace
+    n = designs.shape[0]
+    geom = leg_geometry(designs)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        phi, converged, iterations = mech.solve_closure(designs, geom)
+        s, c, rvec, ec, trans = mech.jacobian_terms(designs, geom, phi)
+        norm = np.linalg.norm(s, axis=-1) * np.linalg.norm(ec, axis=-1)
+        cosines = np.abs(trans) / norm
+        det_norm = np.prod(np.where(np.isfinite(cosines), cosines, 0.0), axis=-1)  # (n, P)
+    det_ok = converged & (det_norm >= mech.eps["det"])
+    tests = [("nr_not_converged", converged), ("det_jv_below_eps", det_ok)]
+    ok_all = converged & det_ok
+    feasible = ok_all.all(axis=1) & np.all(np.isfinite(designs), axis=1)
+    reason = np.full(n, "", dtype=object)
+    order = ws.order
+    for i in np.flatnonzero(~feasible):
+        # the first failing pose met by the continuation (home outward), as the kernel reports it
+        bad = order[np.flatnonzero(~ok_all[i][order])]
+        if bad.size == 0:
+            reason[i] = "non_finite_design"
+            continue
+        j = int(bad[0])
+        code = tests[0][0] if not converged[i, j] else tests[1][0]
+        reason[i] = f"{code}@{ws.labels[j]}"
+    assembled = converged.all(axis=1)
+    raw = np.full(n, np.nan)
+    if need_value and assembled.any():
+        a_inv = mech.inverse_jacobian(s[assembled], rvec[assembled], trans[assembled])
+        inv_kappa = mech.inverse_condition(a_inv, designs[assembled, 9])
+        raw[assembled] = 100.0 * inv_kappa.mean(axis=1)  # eq. (26), in %
+    out.feasible[sl] = feasible
+    out.raw_value[sl] = raw
+    out.value[sl] = np.where(feasible, raw, np.nan)
+    out.reason[sl] = reason
+    out.nr_iterations[sl] = iterations.sum(axis=1)
+    out.conditioning[sl] = np.where(converged.all(axis=1), det_norm.min(axis=1), np.nan)
 
 
 # -- drawing (Figure 7) ------------------------------------------------------------------
