@@ -152,19 +152,6 @@ class Deb(Strategy):
         batch.distance[bad] = v
 
 
-STRATEGIES: dict[str, type[Strategy]] = {cls.name: cls for cls in (Border, Death, Static, Deb)}
-
-
-def make_strategy(settings, sense: float) -> Strategy:
-    """The strategy ``settings.strategy`` names (penalty.strategy)."""
-    return STRATEGIES[settings.strategy].from_settings(settings, sense)
-
-
-def needs_bound(name: str) -> bool:
-    """static and deb need a finite worst value; death falls back on ±inf."""
-    return name in ("static", "deb")
-
-
 class Banded(Strategy):
     """Fixed penalty bands by what failed, as robsynth-structdimsynth scores its parallel robots.
 
@@ -185,7 +172,8 @@ class Banded(Strategy):
     SINGULAR = ("inverse_condition_below_eps", "det_jv_below_eps", "conditioning_below_eps")
     BOX = ("below_lower", "above_upper")
 
-    def penalise(self, designs, result, bad, lower, upper, eps, value, distance) -> None:
+    def penalise(self, objective, designs, result, bad, batch) -> None:
+        lower, upper = objective.lower, objective.upper
         codes = np.array([str(r).split("@", 1)[0] for r in result.reason[bad]], dtype=object)
         x = designs[bad]
         excess = (x - np.clip(x, lower, upper)) / (upper - lower)
@@ -195,8 +183,18 @@ class Banded(Strategy):
         floor = np.select([np.isin(codes, self.BOX), np.isin(codes, self.CLOSURE), np.isin(codes, self.SINGULAR)],
                           [1e9, 1e8, 1e7], 1e6)
         base = self.bound if self.bound is not None else 0.0
-        value[bad] = base + self.sense * floor * (1.0 + 9.0 * (2.0 / np.pi) * np.arctan(v))
-        distance[bad] = v
+        batch.value[bad] = base + self.sense * floor * (1.0 + 9.0 * (2.0 / np.pi) * np.arctan(v))
+        batch.distance[bad] = v
 
 
-STRATEGIES[Banded.name] = Banded
+STRATEGIES: dict[str, type[Strategy]] = {cls.name: cls for cls in (Border, Death, Static, Deb, Banded)}
+
+
+def make_strategy(settings, sense: float) -> Strategy:
+    """The strategy ``settings.strategy`` names (penalty.strategy)."""
+    return STRATEGIES[settings.strategy].from_settings(settings, sense)
+
+
+def needs_bound(name: str) -> bool:
+    """static and deb need a finite worst value; death falls back on ±inf."""
+    return name in ("static", "deb")

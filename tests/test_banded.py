@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -28,10 +29,10 @@ def _penalise(strategy, designs, reasons, margins):
                           raw_value=np.full(n, 50.0), reason=np.array(reasons, dtype=object),
                           nr_iterations=np.zeros(n, dtype=np.int64), conditioning=np.ones(n),
                           margin=np.array(margins, dtype=float))
-    value, distance = np.array([7.0] * n), np.zeros(n)
+    batch = SimpleNamespace(value=np.array([7.0] * n), distance=np.zeros(n))
     bad = np.flatnonzero(~res.feasible)
-    strategy.penalise(np.asarray(designs, float), res, bad, LOWER, UPPER, 1e-3, value, distance)
-    return value, distance
+    strategy.penalise(SimpleNamespace(lower=LOWER, upper=UPPER), np.asarray(designs, float), res, bad, batch)
+    return batch.value, batch.distance
 
 
 def test_bands_and_grades_by_hand():
@@ -61,7 +62,8 @@ def test_bound_and_sense_shift_the_bands():
 
 def test_named_and_built():
     assert "banded" in STRATEGY_NAMES
-    assert isinstance(make_strategy("banded", slope=1.0, bound=None, sense=1.0), Banded)
+    settings = SimpleNamespace(strategy="banded", slope=1.0, bound=None)
+    assert isinstance(make_strategy(settings, 1.0), Banded)
 
 
 def _rpr3(overrides):

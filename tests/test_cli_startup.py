@@ -90,7 +90,7 @@ def test_help_and_shell_completion_load_no_heavy_library():
     # bash completion of a mechanism name and of optimiser names: answered from the registries' names
     out = _fresh(_run_main([]) + lean, _PENALOPT_COMPLETE="complete_bash", COMP_WORDS="penalopt init h",
                  COMP_CWORD="2")
-    assert out["stdout"].split() == ["hunt"] and out["heavy"] == [] and not out["numpy"]
+    assert out["stdout"].split() == ["hunt", "hunt-workspace"] and out["heavy"] == [] and not out["numpy"]
     out = _fresh(_run_main([]) + lean, _PENALOPT_COMPLETE="complete_bash",
                  COMP_WORDS="penalopt init hunt --optimizer ", COMP_CWORD="4")
     assert set(out["stdout"].split()) == {"simplex", "ga", "es", "cma", "de", "lbfgsb", "bfgs", "nsga2", "smsemoa"}

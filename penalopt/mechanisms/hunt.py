@@ -476,7 +476,7 @@ def _draw(mech, fig, designs: list[np.ndarray], titles: list[str]) -> None:
     """Figure 7: each design at the home pose, with the workspace cube (one 3D panel each)."""
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    from ..drawing import collect_legend, figure_legend, fmt, frame_3d, param_text
+    from ..drawing import collect_legend, draw_legs, figure_legend, fmt, frame_3d, param_text
 
     fig.set_size_inches(13.0, 7.6)
     side = float(mech.options.get("cube_side_mm", 0.0))
