@@ -71,7 +71,7 @@ def _rpr3(overrides):
 
 
 def _inverse_condition(design, pose, length):
-    """1/κ₂ of the 3-RPR's J at a pose, from the issue's rows [e_kᵀ, (R p_k × e_k)_z / L] (numpy SVD)."""
+    """1/κ₂ of the 3-RPR's J at a pose, from the textbook rows [e_kᵀ, (R p_k × e_k)_z / L] (numpy SVD)."""
     rb, rp, beta = design
     a = np.deg2rad(90.0 + 120.0 * np.arange(3))
     b = rb * np.stack([np.cos(a), np.sin(a)], 1)

@@ -104,7 +104,7 @@ def test_isotropic_pose_has_condition_one():
     # 1e-9: only Newton's stopping tolerance (1e-10 on h) and floating point separate it from 1
     assert abs(r["raw"][0, list(exact.objectives).index("worst_inverse_condition")] - 1.0) < 1e-9
 
-    # the rounded numbers (0.5e-3 mm on z and Lb, relative 1.6e-6 and 0.9e-6): 1/κ₂ moves
+    # the rounded numbers of docs/parallel.md (0.5e-3 mm on z and Lb, relative 1.6e-6 and 0.9e-6): 1/κ₂ moves
     # by the same order (1.05e-6 measured, with θ ≈ 0.94e-6 rad); 1e-5 leaves a factor 10
     rounded = mechanism(workspace=[0.0, 0.0, -318.198])
     res = rounded.evaluate(np.array([[200.0, 50.0, 300.0, 551.135]]))
