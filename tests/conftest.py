@@ -35,11 +35,60 @@ def pytest_configure(config: pytest.Config) -> None:
         "digests: bit-for-bit journal digests, valid on the machine they were pinned on; not run by default "
         "(pytest -m digests)",
     )
+    config.addinivalue_line("markers", "e2e: runs a study, the command line or a child process (set by conftest)")
+    config.addinivalue_line("markers", "unit: calls functions and classes in-process, no study run (set by conftest)")
     from machine import check_guard
 
     problem = check_guard()
     if problem is not None:  # a guard run that does not restrict the CPU would pass for the wrong reason
         raise pytest.UsageError(f"CPU guard requested (PENALOPT_CPU_GUARD=1) but not in force: {problem}")
+
+
+# what makes a test end-to-end: it runs a study, the command line or another process
+_E2E_CALLS = ("run_study(", "runner.invoke(", "subprocess.", "_run_main(", "short_run(", "Popen(", "run_cli(")
+
+
+def _runs_something(src: str, helpers: set[str]) -> bool:
+    return any(c in src for c in _E2E_CALLS) or any(f"{h}(" in src for h in helpers)
+
+
+def _e2e_helpers(module) -> set[str]:
+    """The module's own functions and fixtures that run a study, the CLI or a process (to a depth of three calls)."""
+    import inspect
+
+    sources = {}
+    for name, obj in vars(module).items():
+        fn = getattr(obj, "__wrapped__", obj)
+        if inspect.isfunction(fn) and fn.__module__ == module.__name__ and not name.startswith("test_"):
+            try:
+                sources[name] = inspect.getsource(fn)
+            except (OSError, TypeError):
+                pass
+    helpers: set[str] = set()
+    for _ in range(3):
+        helpers |= {n for n, src in sources.items() if _runs_something(src, helpers)}
+    return helpers
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Mark every test ``e2e`` or ``unit`` from its source, its fixtures and the helpers of its module
+    it calls, so that ``pytest -m unit`` runs the in-process tests alone (docs/testing.md)."""
+    import inspect
+
+    helpers: dict[str, set[str]] = {}
+    for item in items:
+        fn, module = getattr(item, "function", None), getattr(item, "module", None)
+        if fn is None or module is None:
+            item.add_marker("unit")
+            continue
+        if module.__name__ not in helpers:
+            helpers[module.__name__] = _e2e_helpers(module)
+        try:
+            src = inspect.getsource(fn)
+        except (OSError, TypeError):
+            src = ""
+        fixtures = set(getattr(item, "fixturenames", ())) & helpers[module.__name__]
+        item.add_marker("e2e" if fixtures or _runs_something(src, helpers[module.__name__]) else "unit")
 
 
 def pytest_report_header(config: pytest.Config) -> str:
