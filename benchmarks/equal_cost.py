@@ -1,29 +1,35 @@
-"""Constraint strategies head to head on a parallel-robot study, at one budget of model calls.
+"""Constraint strategies head to head on one study, at one budget of model calls.
 
-The study (default configs/rpr3.yaml: the planar 3-RPR robot's GDI over a required workspace)
-is run with each strategy and each optimiser over the same seeds:
+The study (default configs/rpr3.yaml: the planar 3-RPR robot's GDI over a required workspace;
+any single-objective study file) is run with each strategy and each optimiser over the same seeds:
 
-* ``border``: the method's border penalty (f(B') − s·d past the border point B' on [G, X]);
-* ``death``: every infeasible design −inf (a cost of +inf; both optimisers rank);
+* ``border``: the method's border penalty (f(B') ± s·d past the border point B' on [G, X]);
+* ``death``: every infeasible design the worst value (a cost of +inf; both optimisers rank);
+* ``static``, ``deb``: the graded violation of strategies.py (they need ``penalty.bound``);
 * ``banded``: fixed bands by what failed, as robsynth-structdimsynth scores its robots
   (strategies.Banded: 1e8–1e9 a leg that cannot close, 1e7–1e8 a singular pose, 1e6–1e7 a
   failed check, graded by the violation inside the band).
 
 Every run gets the same budget of *model calls* (mechanism evaluations: one per design, plus the
-border search's for the border penalty), the same optimiser settings (CMA-ES: σ0, λ and its
-IPOP restarts; the GA: population, bits, operators) and starts from G. A run is stopped at the
-first batch after its model calls reach the budget, and only the evaluations within the budget
-count: the journal records the model calls of every evaluation, and the optimisers see nothing
-of later ones, so this is the run an optimiser stopped at the budget would have made. The
-measure: the best feasible GDI found within the budget.
+border search's for the border penalty; the study's ``optimizer.max_model_calls``), the same
+optimiser settings (CMA-ES: σ0, λ and its IPOP restarts; the GA: population, bits, operators)
+and starts from G. A run stops after the generation whose model calls reach the budget, and only
+the evaluations within the budget count: the journal records the model calls of every
+evaluation, and the optimiser saw nothing of later ones when it chose the earlier ones, so this
+is the run an optimiser stopped exactly at the budget would have made. CMA-ES
+gets the same IPOP restarts under every strategy (``--restarts``, enough that no run ends before
+its budget), so a strategy whose first generation is flat restarts instead of stopping. The
+measure: the best feasible value found within the budget, and the wall time each run took.
 
-    python benchmarks/parallel_head_to_head.py [--config FILE] [--set KEY=VALUE …] [--seeds 10] [--budget 1000]
-        [--checkpoints 250,500] [--optimizers cma,ga] [--strategies border,death,banded] [--markdown FILE]
+    python benchmarks/equal_cost.py [--config FILE] [--set KEY=VALUE …] [--seeds 10] [--budget 1000]
+        [--checkpoints 250,500] [--optimizers cma,ga] [--strategies border,death,banded]
+        [--restarts 4] [--sigma0 0.2] [--popsize 8] [--jobs 2] [--markdown FILE]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import statistics
@@ -49,47 +55,20 @@ OPTIMIZERS = {
 STRATEGIES = ("border", "death", "banded")
 
 
-class ModelCallBudget:
-    """The study's penalised objective, refusing further batches once ``budget`` model calls are spent.
-
-    The refusal is a KeyboardInterrupt, which the run takes as a stop request: the journal keeps
-    every batch evaluated, and run_study raises it again with the result attached."""
-
-    def __init__(self, objective, budget: int):
-        self._objective, self.budget, self.spent = objective, budget, 0
-
-    def __call__(self, designs):
-        if self.spent >= self.budget:
-            raise KeyboardInterrupt("model-call budget spent")
-        batch = self._objective(designs)
-        self.spent += int(batch.model_calls.sum())
-        return batch
-
-    def __getattr__(self, name):  # everything else (G, assess, reference_value, …) is the objective's
-        return getattr(self._objective, name)
-
-    @property
-    def exhausted(self) -> bool:
-        return self.spent >= self.budget
-
-
 def one_run(config: Path, optimizer: str, strategy: str, seed: int, budget: int, checkpoints: list[int],
-            extra: list[str] = ()) -> dict:
-    """The best feasible value within ``budget`` model calls (and within each smaller checkpoint)."""
+            extra: list[str] = (), settings: dict | None = None) -> dict:
+    """The best feasible value within ``budget`` model calls (and within each smaller checkpoint);
+    ``settings`` override the optimiser's shared settings (OPTIMIZERS)."""
     from penalopt.config import load_study
     from penalopt.study import build_study, run_study
 
-    settings = {**OPTIMIZERS[optimizer], "max_evaluations": budget}  # at most one model call per evaluation
+    # the library's own budget of model calls (Termination.max_model_calls) ends the run after the
+    # generation that reaches it; evaluations past the budget are not counted below
+    settings = {**OPTIMIZERS[optimizer], **(settings or {}), "max_model_calls": budget}
     overrides = [*extra, f"seed={seed}", f"penalty.strategy={strategy}", f"optimizer={json.dumps(settings)}"]
     study = build_study(load_study(config, overrides), file=str(config))
-    meter = study.objective = ModelCallBudget(study.objective, budget)
     t0 = time.perf_counter()
-    try:
-        result = run_study(study, write=False)
-    except KeyboardInterrupt as stop:
-        if not (meter.exhausted and stop.args):  # a real Ctrl-C
-            raise
-        result = stop.args[0]
+    result = run_study(study, write=False)
     wall = time.perf_counter() - t0
     ev = result.evaluations
     calls = np.cumsum(ev["model_calls"].to_numpy(np.int64))
@@ -104,8 +83,10 @@ def one_run(config: Path, optimizer: str, strategy: str, seed: int, budget: int,
     within = calls <= budget
     return {"best": best_within(budget), "at": {n: best_within(n) for n in checkpoints},
             "evaluations": int(within.sum()), "model_calls": int(calls[within][-1]) if within.any() else 0,
-            "spent": meter.spent, "feasible_share": float((feasible & within).sum() / max(within.sum(), 1)),
-            "wall": wall, "g": float(result.summary["reference"]["value"])}
+            "spent": int(calls[-1]) if calls.size else 0, "stop_reason": result.summary["stop_reason"],
+            "feasible_share": float((feasible & within).sum() / max(within.sum(), 1)),
+            "wall": wall, "g": float(result.summary["reference"]["value"]),
+            "objective": study.mechanism.objective.name, "unit": study.mechanism.objective.unit}
 
 
 def _quartiles(xs: list[float]) -> tuple[float, float]:
@@ -117,27 +98,36 @@ def _quartiles(xs: list[float]) -> tuple[float, float]:
 
 def _median(xs) -> str:
     xs = [x for x in xs if math.isfinite(x)]
-    return f"{statistics.median(xs):.3f}" if xs else "–"
+    return _g(statistics.median(xs)) if xs else "–"
 
 
-def table(rows: dict, budget: int, checkpoints: list[int], unit: str) -> str:
-    lines = [f"| optimiser | strategy | median best GDI [{unit}] | IQR | min | max | runs with no feasible design "
-             f"| evaluations within {budget} model calls: median | feasible share: median |"
+def _g(x: float) -> str:
+    return f"{x:.4g}" if abs(x) < 1e4 else f"{x:.3e}"
+
+
+def table(rows: dict, budget: int, checkpoints: list[int], objective: str, unit: str) -> str:
+    lines = [f"| optimiser | strategy | median best {objective} [{unit}] | IQR | min | max | runs with no feasible design "
+             f"| evaluations within {budget} model calls: median | feasible share: median | wall per run: median [s] |"
              + "".join(f" median at {n} calls |" for n in checkpoints),
-             "|---|---|---:|---:|---:|---:|---:|---:|---:|" + "---:|" * len(checkpoints)]
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|" + "---:|" * len(checkpoints)]
     for (opt, strat), runs in rows.items():
         best = [r["best"] for r in runs if math.isfinite(r["best"])]
         none = len(runs) - len(best)
         if best:
             q1, q3 = _quartiles(best)
-            cells = [f"{statistics.median(best):.3f}", f"{q3 - q1:.3f}", f"{min(best):.3f}", f"{max(best):.3f}"]
+            cells = [_g(statistics.median(best)), _g(q3 - q1), _g(min(best)), _g(max(best))]
         else:
             cells = ["–"] * 4
         lines.append(f"| {opt} | {strat} | " + " | ".join(cells) + f" | {none}/{len(runs)} | "
                      f"{statistics.median(r['evaluations'] for r in runs):.0f} | "
-                     f"{statistics.median(r['feasible_share'] for r in runs):.0%} |"
+                     f"{statistics.median(r['feasible_share'] for r in runs):.0%} | "
+                     f"{statistics.median(r['wall'] for r in runs):.2f} |"
                      + "".join(f" {_median(r['at'][n] for r in runs)} |" for n in checkpoints))
     return "\n".join(lines) + "\n"
+
+
+def _run(args: tuple) -> dict:  # one run in a worker process
+    return one_run(*args)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -150,6 +140,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--checkpoints", default="250,500", help="smaller budgets also tabulated (medians), from the same runs")
     parser.add_argument("--optimizers", default=",".join(OPTIMIZERS))
     parser.add_argument("--strategies", default=",".join(STRATEGIES))
+    parser.add_argument("--restarts", type=int, help="CMA-ES IPOP restarts (default 4), the same for every strategy")
+    parser.add_argument("--sigma0", type=float, help="CMA-ES initial step, fraction of each range (default 0.2)")
+    parser.add_argument("--popsize", type=int, help="CMA-ES λ (default 8; 0: pycma's 4 + ⌊3 ln n⌋)")
+    parser.add_argument("--jobs", type=int, default=1, help="runs side by side in worker processes (results do not depend on it)")
     parser.add_argument("--markdown", type=Path, help="also write the table to this file")
     args = parser.parse_args(argv)
     optimizers = [o for o in args.optimizers.split(",") if o]
@@ -158,22 +152,35 @@ def main(argv: list[str] | None = None) -> int:
     bad = [o for o in optimizers if o not in OPTIMIZERS]
     if bad:
         parser.error(f"--optimizers: {bad} unknown; choose from {', '.join(OPTIMIZERS)}")
+    cma = {k: v for k, v in (("restarts", args.restarts), ("sigma0", args.sigma0), ("popsize", args.popsize))
+           if v is not None}
+    if cma.get("popsize") == 0:
+        cma["popsize"] = None
     t_all, load0 = time.perf_counter(), load_text()
+    jobs = [(opt, strat, seed) for opt in optimizers for strat in strategies for seed in range(1, args.seeds + 1)]
+    work = [(args.config, opt, strat, seed, args.budget, checkpoints, args.set, cma if opt == "cma" else None)
+            for opt, strat, seed in jobs]
     rows: dict = {}
-    g = math.nan
-    for opt in optimizers:
-        for strat in strategies:
-            runs = rows[(opt, strat)] = []
-            for seed in range(1, args.seeds + 1):
-                r = one_run(args.config, opt, strat, seed, args.budget, checkpoints, args.set)
-                runs.append(r)
-                g = r["g"]
-                print(f"{opt:4s} {strat:7s} seed {seed:2d}: best {r['best']:.4f}  evaluations {r['evaluations']:5d}  "
-                      f"feasible {r['feasible_share']:4.0%}  {r['wall']:.1f} s", flush=True)
+    results = []
+    with contextlib.ExitStack() as stack:
+        if args.jobs > 1:
+            from concurrent.futures import ProcessPoolExecutor
+
+            runs = stack.enter_context(ProcessPoolExecutor(max_workers=args.jobs)).map(_run, work)
+        else:
+            runs = map(_run, work)
+        for (opt, strat, seed), r in zip(jobs, runs):  # in order, each printed as it comes
+            results.append(r)
+            rows.setdefault((opt, strat), []).append(r)
+            print(f"{opt:4s} {strat:7s} seed {seed:2d}: best {r['best']:.6g}  evaluations {r['evaluations']:5d}  "
+                  f"feasible {r['feasible_share']:4.0%}  {r['wall']:.1f} s", flush=True)
     wall = time.perf_counter() - t_all
-    text = table(rows, args.budget, checkpoints, "%")
-    text += (f"\n{args.config.name}{''.join(f' --set {o}' for o in args.set)}: {args.seeds} seeds, {args.budget} model calls per run, f(G) = {g:.3f} %; "
-             f"{wall:.0f} s in all (load {load0} at the start, {load_text()} at the end)\n")
+    first = results[0]
+    text = table(rows, args.budget, checkpoints, first["objective"], first["unit"])
+    settings = ", ".join(f"{k} {v}" for k, v in cma.items())
+    text += (f"\n{args.config.name}{''.join(f' --set {o}' for o in args.set)}: {args.seeds} seeds, {args.budget} model calls "
+             f"per run{f', CMA-ES {settings}' if settings else ''}, f(G) = {first['g']:.6g} {first['unit']}; "
+             f"{wall:.0f} s in all with {args.jobs} job(s) (load {load0} at the start, {load_text()} at the end)\n")
     print("\n" + text)
     if args.markdown:
         args.markdown.write_text(text, encoding="utf-8")

@@ -34,7 +34,8 @@ from .registry import PluginError
 from .run import ProgressFn
 from .study import Study, StudyResult, build_study, check_reference, evaluate_design, run_study
 
-_TERMINATION = ("max_evaluations", "max_generations", "target", "stall_generations", "stall_tol", "max_wall_seconds")
+_TERMINATION = ("max_evaluations", "max_generations", "target", "stall_generations", "stall_tol", "max_wall_seconds",
+                "max_model_calls")
 
 
 def study_from(study: str | Path | Mapping[str, Any] | Study | None = None, *, mechanism: type | str | None = None,

@@ -453,15 +453,15 @@ def split_optimizer(spec: StudySpec, *, file: str = ""):
         options = cls.Options.model_validate(own)
     except ValidationError as exc:
         raise _pydantic_error(exc, file, prefix="optimizer", allowed={"": ["name", *allowed]}) from None
-    for key in ("max_evaluations", "max_generations", "stall_generations"):
+    for key in ("max_evaluations", "max_generations", "stall_generations", "max_model_calls"):
         value = getattr(termination, key)
         if value is not None and value < 1:
             raise ConfigError(f"must be ≥ 1 (got {value})", file=file, field=f"optimizer.{key}")
     if termination.max_wall_seconds is not None and not termination.max_wall_seconds > 0:
         raise ConfigError("must be > 0", file=file, field="optimizer.max_wall_seconds")
-    if all(getattr(termination, k) is None for k in ("max_evaluations", "max_generations", "target", "stall_generations", "max_wall_seconds")) \
-            and not getattr(cls, "self_terminating", False):
-        raise ConfigError("needs at least one stopping test: max_evaluations, max_generations, target, stall_generations or max_wall_seconds",
+    stops = ("max_evaluations", "max_generations", "target", "stall_generations", "max_wall_seconds", "max_model_calls")
+    if all(getattr(termination, k) is None for k in stops) and not getattr(cls, "self_terminating", False):
+        raise ConfigError(f"needs at least one stopping test: {', '.join(stops[:-1])} or {stops[-1]}",
                           file=file, field="optimizer")
     return options, termination
 

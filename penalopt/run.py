@@ -169,7 +169,7 @@ def execute(study, journal: Journal, *, progress: ProgressFn | None = None) -> R
                     else functools.partial(multi.problem, journal=journal))
     problem = make_problem(EvaluationChain(evaluate, journal, stop), study.lower, study.upper, study.x0,
                            study.termination, sense=sense, on_iteration=on_iteration,
-                           clock=lambda: time.perf_counter() + offset)
+                           clock=lambda: time.perf_counter() + offset, model_calls=lambda: journal.model_calls)
     optimizer = study.optimizer_class(study.optimizer_options)
     rng = np.random.default_rng(study.spec.seed)
     t0 = time.perf_counter() - offset

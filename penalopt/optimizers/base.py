@@ -43,6 +43,12 @@ class Termination(BaseModel):
     stall_generations: int | None = Field(None, description="stop after this many iterations without improvement")
     stall_tol: float = Field(0.0, description="an improvement smaller than this does not count for stall_generations")
     max_wall_seconds: float | None = Field(None, description="stop after this much wall time")
+    max_model_calls: int | None = Field(
+        None, description="stop after the iteration in which the mechanism's evaluations (border searches included) reach this")
+
+
+# stops that spend the budget: no polish follows them
+BUDGET_STOPS = ("target", "max_evaluations", "max_wall_seconds", "max_model_calls")
 
 
 @dataclass
@@ -73,6 +79,7 @@ class Problem:
         on_iteration: Callable[[IterationRecord], None] | None = None,
         clock: Callable[[], float] = time.perf_counter,
         best: BestSoFar | None = None,
+        model_calls: Callable[[], int] | None = None,
     ):
         self._cost = cost
         self.lower = np.asarray(lower, dtype=float)
@@ -82,6 +89,7 @@ class Problem:
         self.sense = sense
         self.on_iteration = on_iteration
         self._clock = clock
+        self._model_calls = model_calls  # the mechanism's evaluations so far (the journal counts them)
         self._t0 = clock()
         self.n_evaluations = 0
         self.iteration = 0
@@ -155,6 +163,8 @@ class Problem:
             self._stall += 1
         if t.max_evaluations is not None and self.n_evaluations >= t.max_evaluations:
             self.stop_reason = "max_evaluations"
+        elif t.max_model_calls is not None and self._model_calls is not None and self._model_calls() >= t.max_model_calls:
+            self.stop_reason = "max_model_calls"
         elif t.max_generations is not None and self.iteration >= t.max_generations:
             self.stop_reason = "max_generations"
         elif t.target is not None and self._target_met():

@@ -24,7 +24,7 @@ import numpy as np
 from pydantic import Field, field_validator
 from scipy.optimize import differential_evolution
 
-from .base import OptimizerOutcome, PolishOptions, Problem, register
+from .base import BUDGET_STOPS, OptimizerOutcome, PolishOptions, Problem, register
 from .polish import polish_best
 
 
@@ -98,6 +98,6 @@ class DifferentialEvolution:
             pass
         if problem.stop_reason is None:
             problem.stop_reason = "converged"  # scipy's own test: the population's costs agree within tol
-        if o.polish and problem.stop_reason not in ("target", "max_evaluations", "max_wall_seconds"):
+        if o.polish and problem.stop_reason not in BUDGET_STOPS:
             problem.stop_reason = f"{problem.stop_reason}+polish:{polish_best(problem, o, rng)}"
         return OptimizerOutcome(stop_reason=problem.stop_reason, extra={"generations": generations, "scipy": message})

@@ -59,7 +59,7 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, model_validator
 
-from .base import OptimizerOutcome, PolishOptions, Problem, register
+from .base import BUDGET_STOPS, OptimizerOutcome, PolishOptions, Problem, register
 from .polish import polish_best
 
 
@@ -182,7 +182,7 @@ class Evolution:
                 break
         if problem.stop_reason is None:  # a cut generation always ends on max_evaluations; be safe
             problem.stop_reason = "max_evaluations"
-        if o.polish and problem.stop_reason not in ("target", "max_evaluations", "max_wall_seconds"):
+        if o.polish and problem.stop_reason not in BUDGET_STOPS:
             problem.stop_reason = f"{problem.stop_reason}+polish:{polish_best(problem, o, rng)}"
         return OptimizerOutcome(stop_reason=problem.stop_reason, extra={
             "generations": generations,

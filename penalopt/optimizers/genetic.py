@@ -65,7 +65,7 @@ from __future__ import annotations
 import numpy as np
 from pydantic import Field
 
-from .base import OptimizerOutcome, PolishOptions, Problem, register
+from .base import BUDGET_STOPS, OptimizerOutcome, PolishOptions, Problem, register
 from .polish import polish_best
 
 
@@ -234,7 +234,7 @@ class Genetic:
             pop = next_generation(pop, cost, o, rng)
         if problem.stop_reason is None:  # cut generation without a stop reason cannot happen, but be safe
             problem.stop_reason = "max_evaluations"
-        if o.polish and problem.stop_reason not in ("target", "max_evaluations", "max_wall_seconds"):
+        if o.polish and problem.stop_reason not in BUDGET_STOPS:
             problem.stop_reason = f"{problem.stop_reason}+polish:{polish_best(problem, o, rng)}"
         return OptimizerOutcome(stop_reason=problem.stop_reason,
                                 extra={"generations": generations, "chromosome_bits": problem.dim * o.bits})

@@ -96,7 +96,7 @@ class PymooMOEA:
         main = problem.termination
         # the generation-based tests of the main run do not apply to the polish (as polish_best's)
         problem.termination = Termination(max_evaluations=main.max_evaluations, target=main.target,
-                                          max_wall_seconds=main.max_wall_seconds)
+                                          max_wall_seconds=main.max_wall_seconds, max_model_calls=main.max_model_calls)
         problem.stop_reason = None
         try:
             for j in range(problem.n_objectives):

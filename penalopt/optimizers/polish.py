@@ -26,7 +26,7 @@ def polish_best(problem: Problem, options: PolishOptions, rng: np.random.Generat
     if problem.best_x is None or budget <= problem.n_evaluations:
         return problem.stop_reason or "max_evaluations"
     problem.termination = Termination(max_evaluations=budget, target=main.target,
-                                      max_wall_seconds=main.max_wall_seconds)
+                                      max_wall_seconds=main.max_wall_seconds, max_model_calls=main.max_model_calls)
     problem.stop_reason = None
     problem.x0 = problem.best_x.copy()
     try:
