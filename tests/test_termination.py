@@ -1,4 +1,4 @@
-"""Stopping tests (optimizer.max_evaluations … max_wall_seconds, alone and together) and the simplex's restarts.
+"""Stopping tests (optimizer.max_evaluations … max_wall_seconds, max_model_calls, alone and together) and the simplex's restarts.
 
 The rules of Problem.end_iteration are checked on hand-made sequences of costs, where the
 iteration that must stop is worked out by hand in the comment beside each case; then each
@@ -92,6 +92,33 @@ def test_max_wall_seconds_reads_the_run_clock():
 
     # elapsed after iteration k is 0.3 k: ≥ 1.0 first at k = 4
     assert drive(cost_seq(), Termination(max_wall_seconds=1.0), clock=clock) == (4, "max_wall_seconds")
+
+
+def test_max_model_calls_reads_the_runs_count_of_model_calls():
+    spent = {"n": 0}
+
+    def cost_seq():
+        for calls in (3, 1, 5, 2, 4, 6):  # the model calls each iteration spends (a border search: several)
+            spent["n"] += calls
+            yield 1.0
+
+    seq = cost_seq()
+    # spent after each iteration: 3, 4, 9, 11, 15: ≥ 10 first at iteration 4, ≥ 9 at 3, 100 never (21 in all)
+    for budget, expected in ((10, (4, "max_model_calls")), (9, (3, "max_model_calls")), (100, (None, None))):
+        spent["n"], seq = 0, cost_seq()
+        p = Problem(lambda d: np.ones(d.shape[0]), LOWER, UPPER, X0, Termination(max_model_calls=budget),
+                    model_calls=lambda: spent["n"])
+        got = (None, None)
+        for _ in seq:
+            p.evaluate(np.zeros((2, 3)))
+            if p.end_iteration():
+                got = (p.iteration, p.stop_reason)
+                break
+        assert got == expected, budget
+    # without a counter (an optimiser's own unit test) the budget cannot be read and never stops a run
+    p = Problem(lambda d: np.ones(d.shape[0]), LOWER, UPPER, X0, Termination(max_model_calls=1))
+    p.evaluate(np.zeros((2, 3)))
+    assert not p.end_iteration()
 
 
 def test_combinations_stop_at_the_first_test_met_and_name_it_in_a_fixed_order():
