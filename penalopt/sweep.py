@@ -174,11 +174,21 @@ def run_point(base: str, overrides: list[str], folder: str, threads: int = 1) ->
     """Run one point as a study (in whatever process or cluster worker runs it).
 
     ``threads`` caps the compiled kernels' threads, so that points running side by side
-    share the cores instead of fighting over them.
+    share the cores instead of fighting over them; the caller's thread count is restored after
+    the point (numba's count belongs to the calling thread, which outlives the point where the
+    point runs in-process).
     """
     import numba
 
+    previous = numba.get_num_threads()
     numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+    try:
+        return _run_point(base, overrides, folder)
+    finally:
+        numba.set_num_threads(previous)
+
+
+def _run_point(base: str, overrides: list[str], folder: str) -> dict[str, Any]:
     from .config import load_study
     from .study import build_study, run_study
 

@@ -82,3 +82,19 @@ def test_a_retried_point_that_had_finished_reports_its_run(tmp_path):
     again = run_point(base, overrides, str(tmp_path / "p"))
     assert again == first and first["status"] == "completed"
     assert (tmp_path / "p" / "evaluations.csv").stat().st_mtime_ns == stamp
+
+
+def test_a_point_run_in_process_leaves_the_callers_thread_count_as_it_was(tmp_path):
+    # run_point caps numba's threads for its point; run in the caller's thread (a test, a user's
+    # script), the cap once stayed, and every kernel after it ran on one thread
+    import numba
+
+    from penalopt.sweep import run_point
+
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("one thread in all: nothing to restore")
+    before = numba.get_num_threads()
+    base = str(CONFIGS / "ejector-torque-ga.yaml")
+    run_point(base, ["optimizer.max_generations=2", "optimizer.population=10", "optimizer.stall_generations=null"],
+              str(tmp_path / "p"), threads=1)
+    assert numba.get_num_threads() == before
