@@ -30,12 +30,12 @@ import pandas as pd
 from .config import load_study, validate_study
 from .errors import ConfigError
 from .mechanisms import MECHANISMS
+from .optimizers import Termination
 from .registry import PluginError
 from .run import ProgressFn
 from .study import Study, StudyResult, build_study, check_reference, evaluate_design, run_study
 
-_TERMINATION = ("max_evaluations", "max_generations", "target", "stall_generations", "stall_tol", "max_wall_seconds",
-                "max_model_calls")
+_TERMINATION = tuple(Termination.model_fields)  # the stopping tests every optimiser shares
 
 
 def study_from(study: str | Path | Mapping[str, Any] | Study | None = None, *, mechanism: type | str | None = None,

@@ -459,7 +459,7 @@ def split_optimizer(spec: StudySpec, *, file: str = ""):
             raise ConfigError(f"must be ≥ 1 (got {value})", file=file, field=f"optimizer.{key}")
     if termination.max_wall_seconds is not None and not termination.max_wall_seconds > 0:
         raise ConfigError("must be > 0", file=file, field="optimizer.max_wall_seconds")
-    stops = ("max_evaluations", "max_generations", "target", "stall_generations", "max_wall_seconds", "max_model_calls")
+    stops = tuple(k for k in Termination.model_fields if k != "stall_tol")  # each can end a run alone
     if all(getattr(termination, k) is None for k in stops) and not getattr(cls, "self_terminating", False):
         raise ConfigError(f"needs at least one stopping test: {', '.join(stops[:-1])} or {stops[-1]}",
                           file=file, field="optimizer")
