@@ -47,4 +47,4 @@ def bench_workspace(rep, quick: bool) -> None:
                 status="met" if slower <= 1.5 else "not met",
                 note=f"the engine takes {slower:.1f}× the kernel's time (median of {repeats} interleaved rounds, "
                      f"range {min(ratios):.1f}–{max(ratios):.1f}×); {feasible:.0%} of the 200 designs feasible; "
-                     "the kernel's border search also has hunt.py's closed-form margin and probe")
+                     "both with hunt.py's closed-form margin and probe")

@@ -396,3 +396,23 @@ def test_penalopt_mechanisms_says_how_each_mechanism_runs():
     assert seen == {"ejector": ("compiled", "engine"), "hunt": ("compiled", "custom"), "planar": ("compiled", "engine")}
     assert (describe(Engine)["runs"], describe(Engine)["protocol"]) == ("compiled", "engine")
     assert (describe(Numpy)["runs"], describe(Numpy)["protocol"]) == ("numpy", "loop")
+
+
+def test_configuration_data_reaches_the_functions_and_not_the_engines_arithmetic():
+    """configuration_data's columns are appended to u for the compiled functions; the predictor,
+    the integrals and the labels read only the k input coordinates, so numbers there change
+    nothing (the slider example reads only u[0])."""
+
+    class WithData(Engine):
+        def configuration_data(self):
+            return np.random.default_rng(0).normal(size=(self.u.shape[0], 3)) * 1e3
+
+    s = AssemblySettings()
+    plain, extra = Engine("stroke", s), WithData("stroke", s)
+    assert extra.u_kernel.shape == (plain.u.shape[0], plain.u.shape[1] + 3)
+    x = random_designs(60, seed=4)
+    a, b = plain.run(x), extra.run(x)
+    for key in ("feasible", "code", "where", "iterations", "iterations_at"):
+        assert np.array_equal(a[key], b[key]), key
+    for key in ("conditioning", "margin", "raw", "v"):
+        assert np.array_equal(a[key], b[key], equal_nan=True), key

@@ -57,8 +57,10 @@ def test_verdicts_failing_poses_margins_and_gdi_equal_the_shipped_kernel(pair):
     # against hunt.py's eigenvalue iteration): 1e-9 relative on a GDI of O(10 %) is far above the
     # rounding (observed 5e-11 absolute) and far below any change of the model
     assert np.allclose(b.raw_value[closed], a.raw_value[closed], rtol=1e-9, atol=0)
-    # the margins: hunt.py's ∏cos²γ/ε² − 1 and the engine's (∏|cos γ| − ε)/ε, least over the poses
-    assert np.allclose((1 + b.margin[closed]) ** 2, 1 + a.margin[closed], rtol=1e-9)
+    # the margin: both hunt.py's closed form ∏cos²γ/ε² − 1, least over all the poses, for every
+    # finite design (assembly_margin); the same formula in another order of operations, so 1e-9
+    # relative (observed 2e-13) with an absolute floor of 1e-9 where it crosses zero
+    assert np.allclose(b.margin, a.margin, rtol=1e-9, atol=1e-9, equal_nan=True)
     assert np.allclose(b.conditioning[closed], a.conditioning[closed], rtol=1e-9)  # the least ∏|cos γ|
     # the reasons name the same pose, by its coordinates here and by its index in hunt.py
     for i in np.flatnonzero(~a.feasible):
@@ -76,3 +78,49 @@ def test_gdi_at_g_and_at_the_optimum_as_table_ii_reproduces_them(pair):
     # the paper's rounded optimum gives 58.12 % in Table II and 58.61 % here (docs/hunt.md: the
     # reconstructed geometry is 0.49 points above the paper there), as hunt.py's test allows
     assert r.value[1] == pytest.approx(58.12, abs=1.0)
+
+
+def test_the_closed_form_margin_and_the_probe_equal_the_shipped_kernel(pair):
+    """assembly_margin gives hunt-workspace the capabilities of hunt's kernel: margin() and
+    margin(at=) without Newton–Raphson, and the probe of a named pose first."""
+    hunt, ws = pair
+    assert ws.capabilities.probe and ws.capabilities.margin and ws.capabilities.margin_at
+    x = sample(60, seed=11)
+    (ma, qa), (mb, qb) = hunt.margin(x), ws.margin(x)
+    assert np.allclose(mb, ma, rtol=1e-9, atol=1e-9)  # the same closed form (as above)
+    # the pose where it is least: the same pose, or one whose margin ties it to the rounding
+    mb_at_qa = ws.margin(x, at=qa)[0]
+    assert np.allclose(mb_at_qa, mb, rtol=1e-9, atol=1e-9)
+    at = np.random.default_rng(3).integers(-1, ws.u.shape[0], len(x))
+    (ma, qa), (mb, qb) = hunt.margin(x, at=at), ws.margin(x, at=at)
+    assert np.allclose(mb, ma, rtol=1e-9, atol=1e-9) and np.array_equal(qb[at >= 0], at[at >= 0])
+    # the probe: the same verdicts as the whole sweep, at a fraction of its Newton–Raphson work
+    # where the probed pose fails
+    full = ws.evaluate(x, need_value=False)
+    probe = np.where(full.feasible, -1, full.fail_index)
+    probed = ws.evaluate(x, need_value=False, probe=probe)
+    assert np.array_equal(probed.feasible, full.feasible)
+    assert np.array_equal(probed.feasible, hunt.evaluate(x, need_value=False, probe=probe).feasible)
+    assert np.array_equal(probed.fail_index, full.fail_index)
+    assert np.allclose(probed.margin, full.margin, rtol=0, atol=0, equal_nan=True)  # it never depends on the sweep
+    deep = ~full.feasible & (full.fail_index != ws.order[0])
+    assert np.all(probed.nr_iterations[deep] <= full.nr_iterations[deep])
+    assert (probed.nr_iterations[deep] < full.nr_iterations[deep]).sum() >= 5  # where the failure is not next to home
+
+
+def test_a_feasibility_only_sweep_stops_at_its_first_failure(pair):
+    _, ws = pair
+    x = sample(120, seed=5)
+    with_value, only = ws.run(x, need_value=True), ws.run(x, need_value=False)
+    assert np.array_equal(with_value["feasible"], only["feasible"])
+    assert np.array_equal(with_value["where"], only["where"])
+    position = np.empty(ws.u.shape[0], dtype=int)
+    position[ws.order] = np.arange(ws.u.shape[0])
+    failed = np.flatnonzero(~only["feasible"] & (only["code"] == 4))  # conditioning: the loops had closed
+    assert failed.size >= 2  # 2 of this sample fail the conditioning test (most fail Newton–Raphson)
+    went_on = 0
+    for i in failed:
+        solved = ~np.isnan(only["v"][i]).any(axis=1)
+        assert np.array_equal(solved, position <= position[only["where"][i]])  # up to the failure, in tree order
+        went_on += (~np.isnan(with_value["v"][i]).any(axis=1)).sum() > solved.sum()
+    assert went_on >= 1  # where a value is asked the sweep goes on to the next pose that does not close

@@ -33,7 +33,7 @@ TEMPLATE = Path(__file__).with_name("kernel.py")
 SHARED = Path(__file__).with_name("linalg.py")  # compiled into every kernel: part of its digest
 REQUIRED = ("initial_guess", "residual", "quantities", "values")
 OPTIONAL = ("jac_v", "jac_u", "residual_scale", "checks", "constraints", "kinematic_jacobian", "prepare",
-            "jacobians", "conditioning_measure")
+            "jacobians", "conditioning_measure", "assembly_margin")
 _BUILT: dict[str, ModuleType] = {}
 _LOCK = threading.Lock()
 

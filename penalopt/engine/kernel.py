@@ -34,6 +34,7 @@ S_ITER_MAX, S_TOL, S_MODE, S_EPS, S_NEED_VALUE = 0, 1, 2, 3, 4
 S_INDEX, S_REGION, S_THRESHOLD, S_SLOT_GDI, S_SLOT_WORST, S_SLOT_FRACTION = 5, 6, 7, 8, 9, 10
 S_L_PARAM, S_L_POWER, S_IK_EPS, S_WEIGHTS = 11, 12, 13, 14
 S_PREPARED = -1  # the last slot: the length of prepare's numbers (0: none)
+S_INPUTS = -2  # the number k of input coordinates; a row of U holds them, then configuration_data's numbers
 # failure codes per design; a check j fails with CHECK + j
 OK, NON_FINITE, CONSTRAINT, NR, CONDITIONING, DEXTERITY, CHECK = 0, 1, 2, 3, 4, 5, 6
 # reducers of the per-configuration quantities (INTEGRAL: trapezoidal rule along the tree's edges)
@@ -101,6 +102,11 @@ def _no_conditioning_measure(p, u, v, jv, ju, c):  # pragma: no cover - compiled
 
 
 @njit(**JIT)
+def _no_assembly_margin(p, u, c):  # pragma: no cover - compiled
+    return np.nan  # never called: without the mechanism's own, the margin comes from the sweep
+
+
+@njit(**JIT)
 def _no_kinematic_jacobian(p, u, v, jv, ju, c, out):  # pragma: no cover - compiled
     pass  # never called: without the mechanism's own, the kernel uses −J_v⁻¹ J_u (eq. 8's B_vu)
 
@@ -121,6 +127,10 @@ kinematic_jacobian = user_kinematic_jacobian if OWN_KINEMATIC_JACOBIAN else _no_
 prepare = user_prepare if user_prepare is not None else _nothing  # noqa: F821
 jacobians = user_jacobians if user_jacobians is not None else _no_jacobians  # noqa: F821
 TOGETHER = user_jacobians is not None  # noqa: F821
+# a closed-form margin per configuration (no Newton–Raphson): the design's margin is its least over
+# all configurations, and a feasibility-only sweep may stop at its first failure and probe first
+OWN_MARGIN = user_assembly_margin is not None  # noqa: F821
+assembly_margin = user_assembly_margin if OWN_MARGIN else _no_assembly_margin  # noqa: F821
 
 
 @njit(**JIT)
@@ -165,38 +175,80 @@ def newton(p, u, v, c, scale, iter_max, tol, h, jv, step, w, r, jv_at, ju_at):  
 
 
 @njit(**JIT)
-def design(d, P, C0, U, parent, order, dscale, S, reducers, n_checks, n_constraints, path_q,
+def design_start(p, C0, S, n_constraints):  # pragma: no cover - compiled
+    """What every look at design p begins with: (OK, NON_FINITE or CONSTRAINT; the constants with
+    its prepared numbers; the first violated design constraint or −1; min(−g))."""
+    for j in range(p.size):
+        if not math.isfinite(p[j]):
+            return NON_FINITE, C0, -1, np.nan
+    C = with_prepared(p, C0, S)
+    if n_constraints > 0:
+        first_bad, worst = design_constraints(p, C, n_constraints)
+        if first_bad >= 0:
+            return CONSTRAINT, C, first_bad, worst
+    return OK, C, -1, np.inf
+
+
+@njit(**JIT)
+def with_prepared(p, C0, S):  # pragma: no cover - compiled
+    """The constants followed by the design's own numbers from ``prepare`` (computed once per design)."""
+    n_prepared = int(S[S_PREPARED])
+    if n_prepared == 0:
+        return C0
+    C = np.empty(C0.size + n_prepared)
+    C[:C0.size] = C0
+    prepare(p, C0, C[C0.size:])
+    return C
+
+
+@njit(**JIT)
+def design_constraints(p, C, n_constraints):  # pragma: no cover - compiled
+    """(the first violated design constraint or −1, min(−g) over all of them); NaN counts as violated."""
+    g = np.empty(n_constraints)
+    constraints(p, C, g)
+    first_bad, worst = -1, np.inf
+    for j in range(n_constraints):
+        if not g[j] <= 0.0 and first_bad < 0:
+            first_bad = j
+        worst = min(worst, -g[j])  # NaN if any g is
+    return first_bad, worst
+
+
+@njit(**JIT)
+def least_assembly_margin(p, U, C):  # pragma: no cover - compiled
+    """(least, configuration) of the mechanism's assembly_margin over every configuration (NaN
+    ones skipped; NaN and −1 where none is a number)."""
+    best, at = np.inf, -1
+    for i in range(U.shape[0]):
+        x = assembly_margin(p, U[i], C)
+        if x < best:
+            best, at = x, i
+    return (best if at >= 0 else np.nan), at
+
+
+@njit(**JIT)
+def design(d, P, C0, U, parent, order, dscale, S, reducers, n_checks, n_constraints, path_q, probe,
            feasible, code, where, iters, cond_min, margin, raw, V, IT):  # pragma: no cover - compiled
-    """Everything of design d (one row of each output)."""
+    """Everything of design d (one row of each output).
+
+    With the mechanism's ``assembly_margin`` (OWN_MARGIN) and only feasibility asked, the sweep
+    stops at the first failing configuration, and configuration probe[d] (−1: none) is tested
+    first, along its chain from the root (the same Newton–Raphson path, hence the same root, as
+    in the whole sweep): if it fails there, nothing else is solved. The design's margin is then
+    the least assembly_margin over all configurations, which needs no sweep."""
     p = P[d]
-    kk, k = U.shape
+    kk = U.shape[0]
+    k = int(S[S_INPUTS])
     m = V.shape[2]
     n_q = reducers.size
     n_path = path_q.size  # path checks: the running integral of quantity path_q[j] is a margin
-    for j in range(p.size):
-        if not math.isfinite(p[j]):
-            code[d] = NON_FINITE
-            return
-    n_prepared = int(S[S_PREPARED])
-    if n_prepared > 0:  # the design's own numbers, computed once, after the constants (``prepare``)
-        C = np.empty(C0.size + n_prepared)
-        C[:C0.size] = C0
-        prepare(p, C0, C[C0.size:])
-    else:
-        C = C0
-    if n_constraints > 0:
-        g = np.empty(n_constraints)
-        constraints(p, C, g)
-        worst = np.inf
-        for j in range(n_constraints):
-            if not g[j] <= 0.0:  # NaN counts as violated
-                if code[d] == OK:
-                    code[d] = CONSTRAINT
-                    where[d] = j
-            worst = min(worst, -g[j])  # NaN if any g is
-        if code[d] != OK:
+    status, C, first_bad, worst = design_start(p, C0, S, n_constraints)
+    if status != OK:
+        code[d] = status
+        if status == CONSTRAINT:
+            where[d] = first_bad
             margin[d] = worst
-            return
+        return
     iter_max = int(S[S_ITER_MAX])
     tol, mode, eps = S[S_TOL], int(S[S_MODE]), S[S_EPS]
     need_value = S[S_NEED_VALUE] != 0.0
@@ -210,8 +262,6 @@ def design(d, P, C0, U, parent, order, dscale, S, reducers, n_checks, n_constrai
             if S[S_WEIGHTS + k + t] != 0.0:
                 weights[t] *= factor
     kin = np.zeros((m, k))
-    ik_sum, ik_min, good = 0.0, np.inf, 0
-    reached = 0
     dead = np.zeros(kk, dtype=np.bool_)  # candidate region: outside it (failed, or below one that failed)
     scale = np.empty(m)
     residual_scale(p, C, scale)
@@ -232,151 +282,178 @@ def design(d, P, C0, U, parent, order, dscale, S, reducers, n_checks, n_constrai
     need_q = n_q > 0 and (need_value or n_path > 0)  # a path check needs the quantities at every configuration
     q_at = np.empty((kk if need_q else 1, max(n_q, 1)))  # each configuration's quantities, for its children
     run_at = np.zeros((kk if need_q else 1, max(n_q, 1)))  # running integrals from the root
-    for j in range(n_q):
-        acc[j] = np.inf if reducers[j] == MIN else (-np.inf if reducers[j] == MAX else 0.0)
     root = order[0]
-    initial_guess(p, U[root], C, v)
-    first = kk  # tree position of the first failure (kk: none)
-    fcode = OK
-    least = np.inf  # the least margin met, over configurations and tests
-    unknown = False  # a margin was NaN
-    root_sign = np.nan
-    cmin = np.inf
-    total = 0
-    closed = True
-    for pos in range(kk):
-        i = order[pos]
-        u = U[i]
-        if pos > 0 and dead[parent[i]]:
-            dead[i] = True
-            continue
-        if pos > 0:  # predictor, eq. (8), from the parent's solution
-            a = parent[i]
-            for s in range(m):
-                dv = 0.0
-                for t in range(k):
-                    dv += b_all[a, s, t] * (u[t] - U[a, t])
-                v[s] = v_all[a, s] + (dv if math.isfinite(dv) else 0.0)
-        ok, it = newton(p, u, v, C, scale, iter_max, tol, h, jvs, step, w, r, jv, ju)
-        for s in range(m):
-            V[d, i, s] = v[s]
-            v_all[i, s] = v[s]
-        IT[d, i] = it
-        total += it
-        if not ok:
-            if candidate and pos > 0:
+    stop_early = OWN_MARGIN and not need_value and not candidate
+    pr = probe[d]
+    phases = 2 if stop_early and pr >= 0 and pr < kk and pr != root else 1
+    seq = order
+    if phases == 2:  # the probe's chain of parents, root first
+        depth = 0
+        x = pr
+        while x != root and depth < kk:
+            depth += 1
+            x = parent[x]
+        seq = np.empty(depth + 1, dtype=np.int64)
+        x = pr
+        for t in range(depth, -1, -1):
+            seq[t] = x
+            x = parent[x] if t > 0 else x
+    for phase in range(phases):
+        if phase == 1:
+            seq = order
+        for j in range(n_q):
+            acc[j] = np.inf if reducers[j] == MIN else (-np.inf if reducers[j] == MAX else 0.0)
+        initial_guess(p, U[root], C, v)
+        first = kk  # tree position of the first failure (kk: none)
+        fcode = OK
+        least = np.inf  # the least margin met, over configurations and tests
+        unknown = False  # a margin was NaN
+        root_sign = np.nan
+        cmin = np.inf
+        total = 0
+        closed = True
+        ik_sum, ik_min, good = 0.0, np.inf, 0
+        reached = 0
+        for pos in range(seq.size):
+            i = seq[pos]
+            u = U[i]
+            if pos > 0 and dead[parent[i]]:
                 dead[i] = True
                 continue
-            if first == kk:
-                first, fcode = pos, NR
-            closed = False
-            break
-        if not TOGETHER:  # else newton's last call gave them at v
-            jac_v(p, u, v, C, jv)
-            jac_u(p, u, v, C, ju)
-        if OWN_CONDITIONING and mode == PARTITIONED:  # the mechanism's own normalised measure, no sign rule
-            measure, det = conditioning_measure(p, u, v, jv, ju, C), np.nan
-        else:
-            measure, det = conditioning(mode, jv, ju, dscale, root_sign, jvs, w)
-        if pos == 0:
-            root_sign = sign(det)
-        if measure < cmin:
-            cmin = measure
-        cm = (measure - eps) / eps if eps > 0 else measure  # ≥ 0 exactly where measure ≥ eps
-        counts = not candidate or pos == 0  # a candidate region's design stands or falls at its root
-        if counts and eps > 0:  # ε = 0 turns the test off, and its margin with it
-            if math.isnan(cm):
-                unknown = True
-            least = min(least, cm)
-        out_here = not measure >= eps
-        if out_here and first == kk and counts:
-            first, fcode = pos, CONDITIONING
-        # B_vu = −J_v⁻¹ J_u for the children (0 where J_v is singular, or J_u is 0: no predictor)
-        moves = False
-        for s in range(m):
-            for t in range(k):
-                if ju[s, t] != 0.0:
-                    moves = True
-        for t in range(k if moves else 0):
-            for s in range(m):
-                col[s] = -ju[s, t]
-            if solve(jv, col, step, w, r):
+            if pos > 0:  # predictor, eq. (8), from the parent's solution
+                a = parent[i]
                 for s in range(m):
-                    b_all[i, s, t] = step[s]
-        ik = 0.0
-        if index:  # the dexterity of the kinematic Jacobian J (m, k): joint rates from input rates
-            if OWN_KINEMATIC_JACOBIAN:
-                kinematic_jacobian(p, u, v, jv, ju, C, kin)
+                    dv = 0.0
+                    for t in range(k):
+                        dv += b_all[a, s, t] * (u[t] - U[a, t])
+                    v[s] = v_all[a, s] + (dv if math.isfinite(dv) else 0.0)
+            ok, it = newton(p, u, v, C, scale, iter_max, tol, h, jvs, step, w, r, jv, ju)
+            for s in range(m):
+                V[d, i, s] = v[s]
+                v_all[i, s] = v[s]
+            IT[d, i] = it
+            total += it
+            if not ok:
+                if candidate and pos > 0:
+                    dead[i] = True
+                    continue
+                if first == kk:
+                    first, fcode = pos, NR
+                closed = False
+                break
+            if not TOGETHER:  # else newton's last call gave them at v
+                jac_v(p, u, v, C, jv)
+                jac_u(p, u, v, C, ju)
+            if OWN_CONDITIONING and mode == PARTITIONED:  # the mechanism's own normalised measure, no sign rule
+                measure, det = conditioning_measure(p, u, v, jv, ju, C), np.nan
             else:
-                kin[:, :] = b_all[i]
-            ik = inverse_condition(kin, weights)
-            if counts and ik_eps > 0:
-                least = min(least, (ik - ik_eps) / ik_eps)
-            if not ik >= ik_eps:
-                out_here = True
-                if first == kk and counts:
-                    first, fcode = pos, DEXTERITY
-        if n_checks > 0:
-            checks(p, u, v, jv, ju, C, chk)
-            for j in range(n_checks):
-                if counts:
-                    if math.isnan(chk[j]):
-                        unknown = True
-                    else:
-                        least = min(least, chk[j])
-                if not chk[j] >= 0.0:
+                measure, det = conditioning(mode, jv, ju, dscale, root_sign, jvs, w)
+            if pos == 0:
+                root_sign = sign(det)
+            if measure < cmin:
+                cmin = measure
+            cm = (measure - eps) / eps if eps > 0 else measure  # ≥ 0 exactly where measure ≥ eps
+            counts = not candidate or pos == 0  # a candidate region's design stands or falls at its root
+            if counts and eps > 0:  # ε = 0 turns the test off, and its margin with it
+                if math.isnan(cm):
+                    unknown = True
+                least = min(least, cm)
+            out_here = not measure >= eps
+            if out_here and first == kk and counts:
+                first, fcode = pos, CONDITIONING
+            # B_vu = −J_v⁻¹ J_u for the children (0 where J_v is singular, or J_u is 0: no predictor)
+            moves = False
+            for s in range(m):
+                for t in range(k):
+                    if ju[s, t] != 0.0:
+                        moves = True
+            for t in range(k if moves else 0):
+                for s in range(m):
+                    col[s] = -ju[s, t]
+                if solve(jv, col, step, w, r):
+                    for s in range(m):
+                        b_all[i, s, t] = step[s]
+            ik = 0.0
+            if index:  # the dexterity of the kinematic Jacobian J (m, k): joint rates from input rates
+                if OWN_KINEMATIC_JACOBIAN:
+                    kinematic_jacobian(p, u, v, jv, ju, C, kin)
+                else:
+                    kin[:, :] = b_all[i]
+                ik = inverse_condition(kin, weights)
+                if counts and ik_eps > 0:
+                    least = min(least, (ik - ik_eps) / ik_eps)
+                if not ik >= ik_eps:
                     out_here = True
                     if first == kk and counts:
-                        first, fcode = pos, CHECK + j
-        if candidate and pos > 0 and out_here:
-            dead[i] = True
-            continue
-        reached += 1
-        if need_q:
-            quantities(p, u, v, jv, ju, C, q)
-            length = 0.0  # ‖u − u_parent‖, the edge of the trapezoidal rule
-            if pos > 0:
-                a = parent[i]
-                for t in range(k):
-                    du = u[t] - U[a, t]
-                    length += du * du
-                length = math.sqrt(length)  # |Δu| exactly where k = 1
-            for j in range(n_q):
-                red = reducers[j]
-                q_at[i, j] = q[j]
-                if red == MIN:
-                    acc[j] = min(acc[j], q[j])
-                elif red == MAX:
-                    acc[j] = max(acc[j], q[j])
-                elif red == INTEGRAL:
-                    if pos > 0:
-                        piece = 0.5 * (q[j] + q_at[a, j]) * length
-                        run_at[i, j] = run_at[a, j] + piece
-                        acc[j] += piece
-                else:
-                    acc[j] += q[j]
-            if pos > 0:  # the path checks, after the checks: the running integral at i, ≥ 0 passes
-                for j in range(n_path):
-                    pm = run_at[i, path_q[j]]
-                    if math.isnan(pm):
-                        unknown = True
+                        first, fcode = pos, DEXTERITY
+            if n_checks > 0:
+                checks(p, u, v, jv, ju, C, chk)
+                for j in range(n_checks):
+                    if counts:
+                        if math.isnan(chk[j]):
+                            unknown = True
+                        else:
+                            least = min(least, chk[j])
+                    if not chk[j] >= 0.0:
+                        out_here = True
+                        if first == kk and counts:
+                            first, fcode = pos, CHECK + j
+            if candidate and pos > 0 and out_here:
+                dead[i] = True
+                continue
+            reached += 1
+            if need_q:
+                quantities(p, u, v, jv, ju, C, q)
+                length = 0.0  # ‖u − u_parent‖, the edge of the trapezoidal rule
+                if pos > 0:
+                    a = parent[i]
+                    for t in range(k):
+                        du = u[t] - U[a, t]
+                        length += du * du
+                    length = math.sqrt(length)  # |Δu| exactly where k = 1
+                for j in range(n_q):
+                    red = reducers[j]
+                    q_at[i, j] = q[j]
+                    if red == MIN:
+                        acc[j] = min(acc[j], q[j])
+                    elif red == MAX:
+                        acc[j] = max(acc[j], q[j])
+                    elif red == INTEGRAL:
+                        if pos > 0:
+                            piece = 0.5 * (q[j] + q_at[a, j]) * length
+                            run_at[i, j] = run_at[a, j] + piece
+                            acc[j] += piece
                     else:
-                        least = min(least, pm)
-                    if not pm >= 0.0 and first == kk:
-                        first, fcode = pos, CHECK + n_checks + j
-        if index:
-            ik_sum += ik
-            ik_min = min(ik_min, ik)
-            if ik >= S[S_THRESHOLD]:
-                good += 1
+                        acc[j] += q[j]
+                if pos > 0:  # the path checks, after the checks: the running integral at i, ≥ 0 passes
+                    for j in range(n_path):
+                        pm = run_at[i, path_q[j]]
+                        if math.isnan(pm):
+                            unknown = True
+                        else:
+                            least = min(least, pm)
+                        if not pm >= 0.0 and first == kk:
+                            first, fcode = pos, CHECK + n_checks + j
+            if index:
+                ik_sum += ik
+                ik_min = min(ik_min, ik)
+                if ik >= S[S_THRESHOLD]:
+                    good += 1
+            if stop_early and first < kk:  # feasibility is all that is asked, and it is answered
+                break
+        if first < kk:  # the probe failed (phase 0), or the sweep did (phase 1): nothing more to solve
+            break
     iters[d] = total
     code[d] = fcode
     feasible[d] = first == kk
     if first < kk:
-        where[d] = order[first]
+        where[d] = seq[first]
+    if OWN_MARGIN:
+        margin[d] = least_assembly_margin(p, U, C)[0]
     if closed:
         cond_min[d] = cmin
-        margin[d] = np.nan if (unknown and least >= 0) else least
+        if not OWN_MARGIN:
+            margin[d] = np.nan if (unknown and least >= 0) else least
         if need_value:
             for j in range(n_q):
                 if reducers[j] == MEAN:
@@ -390,23 +467,53 @@ def design(d, P, C0, U, parent, order, dscale, S, reducers, n_checks, n_constrai
                     out[int(S[S_SLOT_WORST])] = ik_min
                 if S[S_SLOT_FRACTION] >= 0:
                     out[int(S[S_SLOT_FRACTION])] = good / kk
-    else:  # a loop that did not close gives no margin, unless a test had failed before it
+    elif not OWN_MARGIN:  # a loop that did not close gives no margin, unless a test had failed before it
         margin[d] = least if least < 0 else np.nan
 
 
 @njit(parallel=True, **JIT)
-def run_parallel(P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints, path_q,
+def run_parallel(P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints, path_q, probe,
                  feasible, code, where, iters, cond_min, margin, raw, V, IT):  # pragma: no cover - compiled
     """``design`` for every row of P, designs shared among numba's threads."""
     for d in prange(P.shape[0]):
-        design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints, path_q,
+        design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints, path_q, probe,
                feasible, code, where, iters, cond_min, margin, raw, V, IT)
 
 
 @njit(**JIT)
-def run_serial(P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints, path_q,
+def run_serial(P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints, path_q, probe,
                feasible, code, where, iters, cond_min, margin, raw, V, IT):  # pragma: no cover - compiled
     """The same, on the calling thread (a forked child, or a batch of one)."""
     for d in range(P.shape[0]):
-        design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints, path_q,
+        design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints, path_q, probe,
                feasible, code, where, iters, cond_min, margin, raw, V, IT)
+
+
+@njit(**JIT)
+def margin_row(d, P, C0, U, S, n_constraints, at, margin, where):  # pragma: no cover - compiled
+    """The margin ``design`` reports for design d from the mechanism's assembly_margin alone (no
+    Newton–Raphson): of configuration at[d], or least over all of them where at[d] is −1, with the
+    configuration (−1 for a violated design constraint, whose margin is min(−g))."""
+    p = P[d]
+    status, C, first_bad, worst = design_start(p, C0, S, n_constraints)
+    if status != OK:
+        if status == CONSTRAINT:
+            margin[d] = worst
+        return
+    q = at[d]
+    if q >= 0 and q < U.shape[0]:
+        margin[d], where[d] = assembly_margin(p, U[q], C), q
+    else:
+        margin[d], where[d] = least_assembly_margin(p, U, C)
+
+
+@njit(parallel=True, **JIT)
+def margins_parallel(P, C, U, S, n_constraints, at, margin, where):  # pragma: no cover - compiled
+    for d in prange(P.shape[0]):
+        margin_row(d, P, C, U, S, n_constraints, at, margin, where)
+
+
+@njit(**JIT)
+def margins_serial(P, C, U, S, n_constraints, at, margin, where):  # pragma: no cover - compiled
+    for d in range(P.shape[0]):
+        margin_row(d, P, C, U, S, n_constraints, at, margin, where)

@@ -16,8 +16,26 @@ JIT = dict(cache=True, nogil=True, error_model="numpy")  # the engine's numba op
 @njit(**JIT)
 def solve(a, b, x, w, r):  # pragma: no cover - compiled
     """x = a⁻¹ b by Gaussian elimination with partial pivoting (w, r: work arrays); False where a
-    is singular (a zero or non-finite pivot) or x is not finite."""
+    is singular (a zero or non-finite pivot) or x is not finite. A diagonal a (each leg of a
+    parallel robot its own equation) is divided out directly: the elimination would do the
+    same arithmetic on zeros, so the result is the same to the bit."""
     m = b.size
+    diagonal = True
+    for i in range(m):
+        for q in range(m):
+            if i != q and a[i, q] != 0.0:
+                diagonal = False
+                break
+        if not diagonal:
+            break
+    if diagonal:
+        for i in range(m):
+            if a[i, i] == 0.0 or not math.isfinite(a[i, i]):
+                return False
+            x[i] = b[i] / a[i, i]
+            if not math.isfinite(x[i]):
+                return False
+        return True
     w[:, :] = a
     r[:] = b
     for col in range(m):

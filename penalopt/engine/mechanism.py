@@ -18,6 +18,7 @@ function (static method)                           out            what it is
 ``constraints(p, c, out)`` (optional)              (constraints,) design constraints g(p) ≤ 0
 ``prepare(p, c, out)`` (optional)                  (prepared_size,) per-design numbers, appended to c
 ``jacobians(p, u, v, c, h, jv, ju)`` (optional)    (m,) (m, m)    h, J_v and J_u from one call (shared terms)
+``assembly_margin(p, u, c)`` (optional)            returns float  a closed-form margin of configuration u
 =================================================  =============  ==========================================
 
 p is the design (d,), u a configuration (k,), v the dependent coordinates (m,), c the
@@ -27,12 +28,13 @@ penalopt compiles them with numba into one kernel per mechanism, parallel over d
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 from typing import ClassVar
 
 import numpy as np
 
-from ..mechanisms.base import AssemblySettings, Mechanism, MechanismResult, Threshold
+from ..mechanisms.base import AssemblySettings, Capabilities, Mechanism, MechanismResult, Threshold
 from ..mechanisms.loop import GLOBAL, SCALED, MechanismContractError
 from . import build
 from .tree import sequence_tree, tree_order
@@ -71,6 +73,10 @@ class EngineMechanism(Mechanism):
     # recompute at every call; the engine computes them once per design and appends them to c
     prepared_size: ClassVar[int] = 0
     conditioning_measure = None  # (p, u, v, jv, ju, c) → float: the partitioned test's measure instead of |det J_v|
+    # (p, u, c) → float: configuration u's margin from closed forms, no Newton–Raphson (≥ 0 where
+    # it passes every test, its sign the verdict wherever Newton–Raphson converges). Giving it
+    # declares the capabilities probe, margin and margin_at (docs/engine.md, "A closed-form margin")
+    assembly_margin = None
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -81,6 +87,11 @@ class EngineMechanism(Mechanism):
         bad = [r for r in cls.reducers if r not in REDUCERS]
         if bad:
             raise TypeError(f"{cls.__name__}.reducers: {bad} not among {', '.join(REDUCERS)}")
+        if cls.assembly_margin is not None and "margin" not in cls.__dict__:
+            cls.evaluate = EngineMechanism._evaluate_probing
+            cls.margin = EngineMechanism._closed_form_margin
+            caps = cls.capabilities if isinstance(cls.capabilities, Capabilities) else Capabilities()
+            cls.capabilities = dataclasses.replace(caps, probe=True, margin=True, margin_at=True)
 
     def __init__(self, objective: str, settings: AssemblySettings, options=None):
         super().__init__(objective, settings, options)
@@ -94,6 +105,9 @@ class EngineMechanism(Mechanism):
                                          f"got shape {u.shape}")
         self.u = np.ascontiguousarray(u)
         kk, k = u.shape
+        extra = self.configuration_data()
+        extra = np.zeros((kk, 0)) if extra is None else np.asarray(extra, dtype=float).reshape(kk, -1)
+        self.u_kernel = np.ascontiguousarray(np.hstack([self.u, extra]))  # what the compiled functions get as u
         m = int(self.n_dependent)
         self.parent = np.ascontiguousarray(self.tree(), dtype=np.int64)
         if self.parent.shape != (kk,):
@@ -126,6 +140,12 @@ class EngineMechanism(Mechanism):
         """The numbers the compiled functions read as c (the options they need), 1-D float64."""
         return np.zeros(0)
 
+    def configuration_data(self) -> np.ndarray | None:
+        """(K, e) numbers of each configuration that the compiled functions would otherwise
+        recompute at every call (a platform's rotation matrix): computed once, here, and appended
+        to u, so that the functions read them at u[k:] (k the input coordinates). None: none."""
+        return None
+
     def tree(self) -> np.ndarray:
         """The configuration tree (a parent array, engine.tree): the sequence of ``inputs()`` by default."""
         return sequence_tree(self.u.shape[0])
@@ -156,17 +176,17 @@ class EngineMechanism(Mechanism):
         name = {"partitioned": self.det_threshold.name, "scaled": "det_scaled", "global": "global"}[self.settings.conditioning]
         return self.eps[name]
 
-    def run(self, designs: np.ndarray, need_value: bool = True) -> dict[str, np.ndarray]:
+    def run(self, designs: np.ndarray, need_value: bool = True, probe: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """The kernel's outputs for a batch: feasible, code, where (configuration or constraint),
-        iterations, conditioning, margin, raw (n, objectives), v (n, K, m), iterations_at (n, K)."""
+        iterations, conditioning, margin, raw (n, objectives), v (n, K, m), iterations_at (n, K).
+        ``probe``: a configuration per design (−1: none) tested first where only feasibility is
+        asked, for a mechanism with an ``assembly_margin`` (the others ignore it)."""
         from ..mechanisms.hunt_kernel import forked
 
         p = np.ascontiguousarray(np.atleast_2d(np.asarray(designs, dtype=float)))
         n = p.shape[0]
         kk, m = self.u.shape[0], int(self.n_dependent)
-        s = self.settings
-        settings = np.concatenate([[s.iter_max, s.nr_tol, MODES[s.conditioning], self.eps_in_force(), float(need_value)],
-                                   self.index_settings(), [self.prepared_size if type(self).prepare is not None else 0]])
+        probe = np.full(n, -1, dtype=np.int64) if probe is None else np.ascontiguousarray(probe, dtype=np.int64).reshape(n)
         out = {"feasible": np.zeros(n, dtype=np.bool_), "code": np.zeros(n, dtype=np.int64),
                "where": np.full(n, -1, dtype=np.int64), "iterations": np.zeros(n, dtype=np.int64),
                "conditioning": np.full(n, np.nan), "margin": np.full(n, np.nan),
@@ -175,9 +195,34 @@ class EngineMechanism(Mechanism):
         module = self.kernel()
         fn = module.run_serial if n < self.parallel_from or forked() else module.run_parallel
         with _LOCK:
-            fn(p, self.c, self.u, self.parent, self.order, self.dscale, settings, self.reducer_codes,
-               len(self.check_codes), len(self.constraint_names), self.path_quantities, *out.values())
+            fn(p, self.c, self.u_kernel, self.parent, self.order, self.dscale, self.kernel_settings(need_value),
+               self.reducer_codes, len(self.check_codes), len(self.constraint_names), self.path_quantities, probe,
+               *out.values())
         return out
+
+    def kernel_settings(self, need_value: bool) -> np.ndarray:
+        """The settings array S the kernel reads (kernel.py, S_ITER_MAX …)."""
+        s = self.settings
+        return np.concatenate([[s.iter_max, s.nr_tol, MODES[s.conditioning], self.eps_in_force(), float(need_value)],
+                               self.index_settings(),
+                               [self.u.shape[1], self.prepared_size if type(self).prepare is not None else 0]])
+
+    def _closed_form_margin(self, designs: np.ndarray, at: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(margin, configuration): the margin ``evaluate`` reports, from ``assembly_margin`` alone
+        (least over the configurations, and where; ``at``: one configuration per design, −1 all),
+        without Newton–Raphson: the border search's cheap question (Capabilities.margin)."""
+        from ..mechanisms.hunt_kernel import forked
+
+        p = np.ascontiguousarray(np.atleast_2d(np.asarray(designs, dtype=float)))
+        n = p.shape[0]
+        at = np.full(n, -1, dtype=np.int64) if at is None else np.ascontiguousarray(at, dtype=np.int64).reshape(n)
+        margin, where = np.full(n, np.nan), np.full(n, -1, dtype=np.int64)
+        module = self.kernel()
+        one_each = bool(np.all(at >= 0))  # a configuration each: a fraction of a sweep, not worth the threads
+        fn = module.margins_serial if one_each or n < self.parallel_from or forked() else module.margins_parallel
+        with _LOCK:
+            fn(p, self.c, self.u_kernel, self.kernel_settings(False), len(self.constraint_names), at, margin, where)
+        return margin, where
 
     @staticmethod
     def closed(r: dict[str, np.ndarray]) -> np.ndarray:
@@ -193,7 +238,14 @@ class EngineMechanism(Mechanism):
         return r["raw"][:, self.objective_index]
 
     def evaluate(self, designs: np.ndarray, need_value: bool = True) -> MechanismResult:
-        r = self.run(designs, need_value)
+        return self._result(designs, self.run(designs, need_value), need_value)
+
+    def _evaluate_probing(self, designs: np.ndarray, need_value: bool = True,
+                          probe: np.ndarray | None = None) -> MechanismResult:
+        """``evaluate`` of a mechanism with an ``assembly_margin`` (Capabilities.probe)."""
+        return self._result(designs, self.run(designs, need_value, probe), need_value)
+
+    def _result(self, designs: np.ndarray, r: dict[str, np.ndarray], need_value: bool) -> MechanismResult:
         code, where = r["code"], r["where"]
         n = code.size
         reason = np.full(n, "", dtype=object)

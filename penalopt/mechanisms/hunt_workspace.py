@@ -11,10 +11,12 @@ Its GDI comes from the protocol's dexterity machinery: J = A_inv (rows
 Differences from hunt.py, all of them deliberate so that the verdicts and the GDI are the same:
 the continuation starts each pose from its parent's crank angles without a tangent predictor
 (``jac_u`` is zero; hunt.py has none), the conditioning test is hunt.py's normalised
-∏|cos γ_i| ≥ ε (``conditioning_measure``), and there is no dexterity test. The margin is the
-engine's (∏|cos γ_i| − ε)/ε where hunt.py gives ∏cos²γ_i/ε² − 1: the same sign, the same pose. What it lacks: hunt.py's closed-form margin without Newton–Raphson,
-the probe of a named pose, the sharing of one design's poses among threads and its fused
-eigenvalue lanes. tests/test_hunt_workspace.py holds the two equal.
+∏|cos γ_i| ≥ ε (``conditioning_measure``), and there is no dexterity test. The margin is
+hunt.py's closed form ∏cos²γ_i/ε² − 1 from each leg's reach (``assembly_margin``: no
+Newton–Raphson, so the border search brackets it first and the engine probes the failing pose
+first), and each pose's rotation is computed once (``configuration_data``, u[6:15]). What it
+lacks: the sharing of one design's poses among threads, its fused eigenvalue lanes and its
+Newton steps without libm calls. tests/test_hunt_workspace.py holds the two equal.
 """
 
 from __future__ import annotations
@@ -63,7 +65,13 @@ class HuntWorkspace(WorkspaceMechanism):
     def pose_scales(self):
         return np.ones(6)
 
-    prepared_size = 6 * LEG  # each leg's fixed geometry, derived once per design
+    prepared_size = 6 * LEG  # each leg's fixed geometry, derived once per design, after ε (c[0])
+
+    def constants(self):
+        return np.array([self.eps_in_force()])
+
+    def configuration_data(self):  # each pose's rotation matrix, once: u[6:15]
+        return np.array([_rotation(np.ascontiguousarray(row)) for row in self.u])
 
     @staticmethod
     def prepare(p, c, out):
@@ -71,14 +79,30 @@ class HuntWorkspace(WorkspaceMechanism):
             _leg(p, i, out[i * LEG:(i + 1) * LEG])
 
     @staticmethod
-    def initial_guess(p, u, c, out):  # the knee-out closed form (hunt.py's closed_form)
-        rot = np.empty(9)
-        _rotation(u, rot)
-        pt = np.empty(3)
+    def assembly_margin(p, u, c):  # hunt.py's closed-form margin: P/ε² − 1, P = ± ∏ cos²γ
+        r = u[6:15]
+        li, ls2 = p[1], p[2] * p[2]
+        prod = 1.0
+        closes = True
         for i in range(6):
-            g = c[i * LEG:(i + 1) * LEG]
-            _platform_point(p, u, rot, g, pt)
-            d0, d1, d2 = pt[0] - g[0], pt[1] - g[1], pt[2] - g[2]
+            g = c[1 + i * LEG:1 + (i + 1) * LEG]
+            d0, d1, d2 = _reach(p, u, r, g)
+            du = d0 * g[6] + d1 * g[7] + d2 * g[8]
+            dw = d0 * g[9] + d1 * g[10] + d2 * g[11]
+            k = (d0 * d0 + d1 * d1 + d2 * d2 + li * li - ls2) / (2.0 * li)
+            rho = math.hypot(du, dw)
+            tau2 = (rho - k) * (rho + k) / ls2  # cos²γ of the closed form, < 0 where the leg cannot close
+            tau2 = tau2 if math.isfinite(tau2) else -math.inf
+            closes = closes and tau2 >= 0.0
+            prod *= abs(tau2)
+        return (prod if closes else -prod) / (c[0] * c[0]) - 1.0
+
+    @staticmethod
+    def initial_guess(p, u, c, out):  # the knee-out closed form (hunt.py's closed_form)
+        r = u[6:15]
+        for i in range(6):
+            g = c[1 + i * LEG:1 + (i + 1) * LEG]
+            d0, d1, d2 = _reach(p, u, r, g)
             du = d0 * g[6] + d1 * g[7] + d2 * g[8]
             dw = d0 * g[9] + d1 * g[10] + d2 * g[11]
             k = (d0 * d0 + d1 * d1 + d2 * d2 + p[1] * p[1] - p[2] * p[2]) / (2.0 * p[1])
@@ -87,18 +111,16 @@ class HuntWorkspace(WorkspaceMechanism):
 
     @staticmethod
     def residual(p, u, v, c, out):
-        t = np.empty((6, 12))
-        _terms(p, u, v, c, t)
+        r = u[6:15]
         for i in range(6):
-            out[i] = t[i, 9]
+            out[i] = _leg_terms(p, u, v, c, r, i)[9]
 
     @staticmethod
     def jac_v(p, u, v, c, out):
-        t = np.empty((6, 12))
-        _terms(p, u, v, c, t)
+        r = u[6:15]
         out[:, :] = 0.0
         for i in range(6):
-            out[i, i] = t[i, 10]
+            out[i, i] = _leg_terms(p, u, v, c, r, i)[10]
 
     @staticmethod
     def jac_u(p, u, v, c, out):  # no predictor: each pose starts from its parent's angles, as hunt.py
@@ -106,34 +128,29 @@ class HuntWorkspace(WorkspaceMechanism):
 
     @staticmethod
     def jacobians(p, u, v, c, h, jv, ju):  # h and J_v from one pass over the legs (the engine's Newton steps)
-        t = np.empty((6, 12))
-        _terms(p, u, v, c, t)
+        r = u[6:15]
         jv[:, :] = 0.0
         ju[:, :] = 0.0
         for i in range(6):
-            h[i] = t[i, 9]
-            jv[i, i] = t[i, 10]
+            t = _leg_terms(p, u, v, c, r, i)
+            h[i] = t[9]
+            jv[i, i] = t[10]
 
     @staticmethod
     def conditioning_measure(p, u, v, jv, ju, c):  # hunt.py's normalised det: ∏ |cos γ_i| over the legs
-        t = np.empty((6, 12))
-        _terms(p, u, v, c, t)
+        r = u[6:15]
         prod = 1.0
         for i in range(6):
-            s2 = t[i, 0] * t[i, 0] + t[i, 1] * t[i, 1] + t[i, 2] * t[i, 2]
-            e2 = t[i, 3] * t[i, 3] + t[i, 4] * t[i, 4] + t[i, 5] * t[i, 5]
-            cos = abs(t[i, 11]) / (math.sqrt(s2) * math.sqrt(e2))
+            s0, s1, s2, e0, e1, e2, _r0, _r1, _r2, _h, _dh, tr = _leg_terms(p, u, v, c, r, i)
+            cos = abs(tr) / (math.sqrt(s0 * s0 + s1 * s1 + s2 * s2) * math.sqrt(e0 * e0 + e1 * e1 + e2 * e2))
             prod *= cos if math.isfinite(cos) else 0.0
         return prod
 
     @staticmethod
     def kinematic_jacobian(p, u, v, jv, ju, c, out):  # A_inv per unit of u (the angular columns per degree)
-        t = np.empty((6, 12))
-        _terms(p, u, v, c, t)
+        r = u[6:15]
         for i in range(6):
-            s0, s1, s2 = t[i, 0], t[i, 1], t[i, 2]
-            r0, r1, r2 = t[i, 6], t[i, 7], t[i, 8]
-            tr = t[i, 11]
+            s0, s1, s2, _e0, _e1, _e2, r0, r1, r2, _h, _dh, tr = _leg_terms(p, u, v, c, r, i)
             out[i, 0] = s0 / tr
             out[i, 1] = s1 / tr
             out[i, 2] = s2 / tr
@@ -172,47 +189,40 @@ def _leg(p, i, g):  # pragma: no cover - compiled
 
 
 @jit
-def _rotation(u, rot):  # pragma: no cover - compiled
-    """R = Rz(yaw) Ry(pitch) Rx(roll), row-major into rot (9,)."""
+def _rotation(u):  # pragma: no cover - compiled
+    """R = Rz(yaw) Ry(pitch) Rx(roll), row-major, as nine numbers (no array: these run per call)."""
     cr, sr = math.cos(u[3] * DEG), math.sin(u[3] * DEG)
     cp, sp = math.cos(u[4] * DEG), math.sin(u[4] * DEG)
     cy, sy = math.cos(u[5] * DEG), math.sin(u[5] * DEG)
-    rot[0], rot[1], rot[2] = cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr
-    rot[3], rot[4], rot[5] = sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr
-    rot[6], rot[7], rot[8] = -sp, cp * sr, cp * cr
+    return (cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr,
+            sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr,
+            -sp, cp * sr, cp * cr)
 
 
 @jit
-def _platform_point(p, u, rot, g, out):  # pragma: no cover - compiled
-    """World position of the platform joint of g at pose u: (x, y, zc + z) + R p_i."""
+def _reach(p, u, r, g):  # pragma: no cover - compiled
+    """P_i − A_i: the platform joint of leg g at pose u (about (0, 0, zc)) from its crank pivot."""
     x, y, z = g[12], g[13], g[14]
-    out[0] = u[0] + rot[0] * x + rot[1] * y + rot[2] * z
-    out[1] = u[1] + rot[3] * x + rot[4] * y + rot[5] * z
-    out[2] = p[0] + u[2] + rot[6] * x + rot[7] * y + rot[8] * z
+    return (u[0] + r[0] * x + r[1] * y + r[2] * z - g[0],
+            u[1] + r[3] * x + r[4] * y + r[5] * z - g[1],
+            p[0] + u[2] + r[6] * x + r[7] * y + r[8] * z - g[2])
 
 
 @jit
-def _terms(p, u, v, c, t):  # pragma: no cover - compiled
-    """Per leg (6, 12): s = P − C (0–2), e×c (3–5), r = R p_i (6–8), h (9), ∂h/∂φ (10), s·(e×c) (11)."""
-    rot = np.empty(9)
-    _rotation(u, rot)
-    pt = np.empty(3)
+def _leg_terms(p, u, v, c, r, i):  # pragma: no cover - compiled
+    """Leg i at pose u (rotation r) and crank angle v[i]: s = P − C (0–2), e×c (3–5), r = R p_i
+    (6–8), h (9), ∂h/∂φ (10), s·(e×c) (11)."""
+    g = c[1 + i * LEG:1 + (i + 1) * LEG]
     li, ls2 = p[1], p[2] * p[2]
-    for i in range(6):
-        g = c[i * LEG:(i + 1) * LEG]
-        _platform_point(p, u, rot, g, pt)
-        cph, sph = math.cos(v[i]), math.sin(v[i])
-        c0 = li * (cph * g[6] + sph * g[9])
-        c1 = li * (cph * g[7] + sph * g[10])
-        c2 = li * (cph * g[8] + sph * g[11])
-        s0, s1, s2 = pt[0] - g[0] - c0, pt[1] - g[1] - c1, pt[2] - g[2] - c2
-        ec0 = g[4] * c2 - g[5] * c1
-        ec1 = g[5] * c0 - g[3] * c2
-        ec2 = g[3] * c1 - g[4] * c0
-        t[i, 0], t[i, 1], t[i, 2] = s0, s1, s2
-        t[i, 3], t[i, 4], t[i, 5] = ec0, ec1, ec2
-        t[i, 6], t[i, 7], t[i, 8] = pt[0] - u[0], pt[1] - u[1], pt[2] - p[0] - u[2]
-        t[i, 9] = (s0 * s0 + s1 * s1 + s2 * s2 - ls2) / ls2
-        tr = s0 * ec0 + s1 * ec1 + s2 * ec2
-        t[i, 10] = -2.0 * tr / ls2
-        t[i, 11] = tr
+    d0, d1, d2 = _reach(p, u, r, g)
+    cph, sph = math.cos(v[i]), math.sin(v[i])
+    c0 = li * (cph * g[6] + sph * g[9])
+    c1 = li * (cph * g[7] + sph * g[10])
+    c2 = li * (cph * g[8] + sph * g[11])
+    s0, s1, s2 = d0 - c0, d1 - c1, d2 - c2
+    ec0 = g[4] * c2 - g[5] * c1
+    ec1 = g[5] * c0 - g[3] * c2
+    ec2 = g[3] * c1 - g[4] * c0
+    tr = s0 * ec0 + s1 * ec1 + s2 * ec2
+    return (s0, s1, s2, ec0, ec1, ec2, d0 + g[0] - u[0], d1 + g[1] - u[1], d2 + g[2] - p[0] - u[2],
+            (s0 * s0 + s1 * s1 + s2 * s2 - ls2) / ls2, -2.0 * tr / ls2, tr)
