@@ -26,6 +26,7 @@ import json, sys, time
 import numpy as np
 from penalopt.mechanisms import AssemblySettings, HuntPlatform
 from penalopt.mechanisms import hunt_kernel as hk
+from penalopt.engine.tree import split_subtrees
 import numba
 G = np.array([300.0, 200.0, 200.0, 100.0, 100.0, 50.0, 10.0, 10.0, 10.0, 0.01])
 LO = np.array([100, 50, 50, 50, 50, 10, 0, 0, 5, 1e-10])
@@ -35,7 +36,7 @@ ws = mech.workspace
 rng = np.random.default_rng(1)
 x = np.clip(G + rng.normal(0, 0.02, (300, 10)) * (HI - LO), LO, HI)
 x = x[mech.evaluate(x).feasible][:40]
-split, lengths = hk.split_orders(ws.order, ws.parent, numba.get_num_threads())
+split, lengths = split_subtrees(ws.order, ws.parent, numba.get_num_threads())
 none = np.full(1, -1)
 modes = {
     "split": lambda d: hk.evaluate_design_split(d, ws.offsets, ws.rotations, ws.order, ws.parent, split, lengths,

@@ -7,6 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from conftest import HUNT_G, HUNT_LOWER, HUNT_OPT, HUNT_UPPER
+from penalopt.engine.tree import split_subtrees
 from penalopt.mechanisms import AssemblySettings, HuntPlatform
 from penalopt.mechanisms.hunt import Workspace, leg_geometry, make_workspace, rotation_rp
 from penalopt.penalty import PenalisedObjective, PenaltySettings
@@ -427,7 +428,7 @@ def test_one_design_shared_among_threads_gives_the_sequential_sweep_bit_for_bit(
     rng = np.random.default_rng(5)
     near = HUNT_G + rng.normal(0.0, 0.06, (25, 10)) * (HUNT_UPPER - HUNT_LOWER)
     x = np.clip(np.vstack([HUNT_G, near, rng.uniform(HUNT_LOWER, HUNT_UPPER, (25, 10))]), HUNT_LOWER, HUNT_UPPER)
-    split, lengths = hk.split_orders(ws.order, ws.parent, parts)
+    split, lengths = split_subtrees(ws.order, ws.parent, parts)
     # every pose but home in exactly one part, after its parent (home or the same part)
     members = split[split >= 0]
     assert sorted(members.tolist()) == sorted(ws.order[1:].tolist()) and lengths.sum() == len(ws.order) - 1

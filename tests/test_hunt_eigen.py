@@ -8,13 +8,10 @@ import numpy as np
 import pytest
 from numba import njit
 
+from penalopt.engine.linalg import laguerre_extremes as _laguerre_extremes
+from penalopt.engine.linalg import ql_root_free as _ql_root_free
 from penalopt.mechanisms import hunt_kernel as hk
-from penalopt.mechanisms.hunt_kernel import (
-    _laguerre_extremes,
-    _ql_root_free,
-    _sym_eig_extremes,
-    _tridiagonalise,
-)
+from penalopt.mechanisms.hunt_kernel import _sym_eig_extremes, _tridiagonalise
 
 EPS = np.finfo(float).eps
 

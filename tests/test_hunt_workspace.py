@@ -124,3 +124,27 @@ def test_a_feasibility_only_sweep_stops_at_its_first_failure(pair):
         assert np.array_equal(solved, position <= position[only["where"][i]])  # up to the failure, in tree order
         went_on += (~np.isnan(with_value["v"][i]).any(axis=1)).sum() > solved.sum()
     assert went_on >= 1  # where a value is asked the sweep goes on to the next pose that does not close
+
+
+def test_one_design_shared_among_threads_gives_the_one_thread_outputs_with_the_probe(pair, monkeypatch):
+    """hunt-workspace at batch 1 (the simplex's case) shares one design's 1 125 poses among the
+    threads; with the probe and the early stop too, every output is the one-thread sweep's."""
+    import penalopt.engine.mechanism as engine_mechanism
+
+    _, ws = pair
+    x = sample(16, seed=9)
+    probe = np.random.default_rng(2).integers(-1, ws.u.shape[0], len(x))
+
+    def one_by_one(**kw):
+        rows = [ws.run(x[i:i + 1], probe=probe[i:i + 1] if not kw.get("need_value", True) else None, **kw)
+                for i in range(len(x))]
+        return {key: np.concatenate([r[key] for r in rows]) for key in rows[0]}
+
+    monkeypatch.setattr(engine_mechanism, "numba_threads", lambda: 1)
+    alone = {nv: one_by_one(need_value=nv) for nv in (True, False)}
+    monkeypatch.setattr(engine_mechanism, "numba_threads", lambda: 2)
+    assert np.count_nonzero(ws._split(2)[1]) == 2
+    for nv in (True, False):
+        shared = one_by_one(need_value=nv)
+        for key, value in alone[nv].items():
+            assert np.array_equal(value, shared[key], equal_nan=True), (nv, key)

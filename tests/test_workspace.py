@@ -178,3 +178,38 @@ def test_the_compiled_inverse_condition_equals_lapacks_svd(shape):
     bad = np.ones(shape)
     bad[0, 0] = np.nan
     assert compiled(bad, np.ones(shape[1])) == 0.0
+
+
+def _outputs_one_by_one(mech, designs, **kw):
+    rows = [mech.run(d[None], **kw) for d in designs]
+    return {key: np.concatenate([r[key] for r in rows]) for key in rows[0]}
+
+
+@pytest.mark.parametrize("parts", [2, 3])
+def test_one_design_shared_among_threads_gives_the_unshared_outputs_bit_for_bit(monkeypatch, parts):
+    """A single design's configurations split among threads (whole subtrees of the root each,
+    then read in tree order) give every output of the one-thread sweep bit for bit: on a
+    candidate region (subtrees cut off at a failing pose) and a required one, with and without
+    the value. ``parts`` 3 on 2 cores: more rows than threads."""
+    import penalopt.engine.mechanism as engine_mechanism
+
+    grid = {"x": [-120.0, 120.0, 20.0], "y": [-120.0, 120.0, 20.0], "phi": [-10.0, 10.0, 10.0]}
+    candidate = robot("workspace_fraction", workspace={"grid": grid}, region="candidate", threshold=0.3,
+                      rho_min=60.0, rho_max=230.0, characteristic_length=100.0)
+    small = {"x": [-40.0, 40.0, 10.0], "y": [-40.0, 40.0, 10.0], "phi": [-10.0, 10.0, 10.0]}  # 243 poses
+    required = robot("gdi", workspace={"grid": small}, rho_min=60.0, rho_max=230.0, characteristic_length=100.0)
+    rng = np.random.default_rng(8)
+    designs = np.column_stack([rng.uniform(150, 260, 12), rng.uniform(60, 140, 12), rng.uniform(0, 60, 12)])
+    for mech in (candidate, required):
+        mech.split_from = 8  # below the default (256): these workspaces are smaller than the Hunt platform's
+        monkeypatch.setattr(engine_mechanism, "numba_threads", lambda: 1)
+        alone = {nv: _outputs_one_by_one(mech, designs, need_value=nv) for nv in (True, False)}
+        monkeypatch.setattr(engine_mechanism, "numba_threads", lambda: parts)
+        rows, lengths = mech._split(parts)
+        assert rows.shape[0] == parts and np.count_nonzero(lengths) >= 2  # it does split
+        for nv in (True, False):
+            shared = _outputs_one_by_one(mech, designs, need_value=nv)
+            for key, value in alone[nv].items():
+                assert np.array_equal(value, shared[key], equal_nan=True), (mech.objective.name, nv, key)
+        monkeypatch.undo()
+        assert 0 < np.count_nonzero(alone[True]["feasible"]) < len(designs)  # both kinds in the sample

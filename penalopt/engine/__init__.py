@@ -18,6 +18,7 @@ _LAZY = {
     "grid_points": "tree",
     "grid_tree": "tree",
     "sequence_tree": "tree",
+    "split_subtrees": "tree",
     "tree_order": "tree",
 }
 

@@ -227,9 +227,134 @@ def least_assembly_margin(p, U, C):  # pragma: no cover - compiled
 
 
 @njit(**JIT)
-def design(d, P, C0, U, parent, order, dscale, S, reducers, n_checks, n_constraints, path_q, probe,
-           feasible, code, where, iters, cond_min, margin, raw, V, IT):  # pragma: no cover - compiled
+def work_arrays(m, k, n_checks, n_q):  # pragma: no cover - compiled
+    """One thread's scratch for closing configurations: v, h, J_v, J_u, the scaled J_v, a step, the
+    elimination's two work arrays, a column, the checks, the quantities and J."""
+    return (np.empty(m), np.empty(m), np.empty((m, m)), np.empty((m, k)), np.empty((m, m)), np.empty(m),
+            np.empty((m, m)), np.empty(m), np.empty(m), np.empty(max(n_checks, 1)), np.empty(max(n_q, 1)),
+            np.zeros((m, k)))
+
+
+@njit(**JIT)
+def solve_configuration(i, is_root, p, C, U, parent, dscale, S, k, scale, weights, root_sign, index, need_q,
+                        n_checks, wk, v_all, b_all, ok_at, it_at, meas_at, ik_at, chk_at, q_at,
+                        dead):  # pragma: no cover - compiled
+    """Close configuration i and compute what its tests and quantities need, into the
+    per-configuration arrays: the initial guess at the root, else the predictor from its parent
+    (eq. 8), Newton–Raphson (eq. 11; ok_at 1 converged, 2 not), the conditioning measure, B_vu for
+    the children, 1/κ of J, the checks' margins, the quantities. A configuration below one outside
+    a candidate region, or failing there, is marked dead. Returns (a test fails at i, det J_v)."""
+    v, h, jv, ju, jvs, step, w, r, col, chk, q, kin = wk
+    m = v.size
+    candidate = S[S_REGION] != 0.0
+    if not is_root and dead[parent[i]]:
+        dead[i] = True
+        return True, np.nan
+    u = U[i]
+    if is_root:
+        initial_guess(p, u, C, v)
+    else:  # predictor, eq. (8), from the parent's solution
+        a = parent[i]
+        for s in range(m):
+            dv = 0.0
+            for t in range(k):
+                dv += b_all[a, s, t] * (u[t] - U[a, t])
+            v[s] = v_all[a, s] + (dv if math.isfinite(dv) else 0.0)
+    ok, it = newton(p, u, v, C, scale, int(S[S_ITER_MAX]), S[S_TOL], h, jvs, step, w, r, jv, ju)
+    for s in range(m):
+        v_all[i, s] = v[s]
+    it_at[i] = it
+    if not ok:
+        ok_at[i] = 2
+        if candidate and not is_root:
+            dead[i] = True
+        return True, np.nan
+    ok_at[i] = 1
+    if not TOGETHER:  # else newton's last call gave them at v
+        jac_v(p, u, v, C, jv)
+        jac_u(p, u, v, C, ju)
+    mode = int(S[S_MODE])
+    if OWN_CONDITIONING and mode == PARTITIONED:  # the mechanism's own normalised measure, no sign rule
+        measure, det = conditioning_measure(p, u, v, jv, ju, C), np.nan
+    else:
+        measure, det = conditioning(mode, jv, ju, dscale, root_sign, jvs, w)
+    meas_at[i] = measure
+    fails = not measure >= S[S_EPS]
+    # B_vu = −J_v⁻¹ J_u for the children (0 where J_v is singular, or J_u is 0: no predictor)
+    moves = False
+    for s in range(m):
+        for t in range(k):
+            if ju[s, t] != 0.0:
+                moves = True
+    for t in range(k if moves else 0):
+        for s in range(m):
+            col[s] = -ju[s, t]
+        if solve(jv, col, step, w, r):
+            for s in range(m):
+                b_all[i, s, t] = step[s]
+    if index:  # the dexterity of the kinematic Jacobian J (m, k): joint rates from input rates
+        if OWN_KINEMATIC_JACOBIAN:
+            kinematic_jacobian(p, u, v, jv, ju, C, kin)
+        else:
+            kin[:, :] = b_all[i]
+        ik = inverse_condition(kin, weights)
+        ik_at[i] = ik
+        fails = fails or not ik >= S[S_IK_EPS]
+    if n_checks > 0:
+        checks(p, u, v, jv, ju, C, chk)
+        for j in range(n_checks):
+            chk_at[i, j] = chk[j]
+            fails = fails or not chk[j] >= 0.0
+    if candidate and not is_root and fails:
+        dead[i] = True
+        return True, det
+    if need_q:
+        quantities(p, u, v, jv, ju, C, q)
+        for j in range(q_at.shape[1]):
+            q_at[i, j] = q[j]
+    return fails, det
+
+
+@njit(**JIT)
+def solve_list(seq, lo, hi, stop_early, p, C, U, parent, dscale, S, k, scale, weights, root_sign, index, need_q,
+               n_checks, wk, v_all, b_all, ok_at, it_at, meas_at, ik_at, chk_at, q_at,
+               dead):  # pragma: no cover - compiled
+    """solve_configuration for seq[lo:hi] in that order, each after its parent; stops where
+    Newton–Raphson fails (outside a candidate region) or, with stop_early, at any failing test."""
+    candidate = S[S_REGION] != 0.0
+    for pos in range(lo, hi):
+        i = seq[pos]
+        fails, _ = solve_configuration(i, False, p, C, U, parent, dscale, S, k, scale, weights, root_sign, index,
+                                       need_q, n_checks, wk, v_all, b_all, ok_at, it_at, meas_at, ik_at, chk_at,
+                                       q_at, dead)
+        if (ok_at[i] == 2 and not candidate) or (stop_early and fails):
+            return
+
+
+@njit(parallel=True, **JIT)
+def solve_parts(split, split_len, stop_early, p, C, U, parent, dscale, S, k, scale, weights, root_sign, index,
+                need_q, n_checks, n_q, v_all, b_all, ok_at, it_at, meas_at, ik_at, chk_at, q_at,
+                dead):  # pragma: no cover - compiled
+    """solve_list for one design with its configurations shared among numba's threads: row t of
+    split is a thread's whole subtrees of the root's children, in tree order (tree.split_subtrees),
+    so each configuration's parent is solved before it, in the same thread or as the root."""
+    m = v_all.shape[1]
+    for t in prange(split.shape[0]):
+        wk = work_arrays(m, k, n_checks, n_q)
+        solve_list(split[t], 0, split_len[t], stop_early, p, C, U, parent, dscale, S, k, scale, weights, root_sign,
+                   index, need_q, n_checks, wk, v_all, b_all, ok_at, it_at, meas_at, ik_at, chk_at, q_at, dead)
+
+
+@njit(**JIT)
+def design(d, P, C0, U, parent, order, dscale, S, reducers, n_checks, n_constraints, path_q, probe, split,
+           split_len, feasible, code, where, iters, cond_min, margin, raw, V, IT):  # pragma: no cover - compiled
     """Everything of design d (one row of each output).
+
+    The configurations are closed first (solve_configuration: in tree order, or, where split has
+    rows, the root and then the rows on numba's threads), and their tests and quantities are then
+    read in tree order: the first failure, the margin, the reductions. Each configuration is
+    computed the same way either way and read in the same order, so the outputs do not depend on
+    the split.
 
     With the mechanism's ``assembly_margin`` (OWN_MARGIN) and only feasibility asked, the sweep
     stops at the first failing configuration, and configuration probe[d] (−1: none) is tested
@@ -249,8 +374,7 @@ def design(d, P, C0, U, parent, order, dscale, S, reducers, n_checks, n_constrai
             where[d] = first_bad
             margin[d] = worst
         return
-    iter_max = int(S[S_ITER_MAX])
-    tol, mode, eps = S[S_TOL], int(S[S_MODE]), S[S_EPS]
+    eps = S[S_EPS]
     need_value = S[S_NEED_VALUE] != 0.0
     ik_eps = S[S_IK_EPS]
     index = S[S_INDEX] != 0.0 and (need_value or ik_eps > 0)  # nothing asks for 1/κ otherwise
@@ -261,27 +385,24 @@ def design(d, P, C0, U, parent, order, dscale, S, reducers, n_checks, n_constrai
         for t in range(k):
             if S[S_WEIGHTS + k + t] != 0.0:
                 weights[t] *= factor
-    kin = np.zeros((m, k))
-    dead = np.zeros(kk, dtype=np.bool_)  # candidate region: outside it (failed, or below one that failed)
     scale = np.empty(m)
     residual_scale(p, C, scale)
+    need_q = n_q > 0 and (need_value or n_path > 0)  # a path check needs the quantities at every configuration
+    # per configuration: its solution, B_vu, Newton–Raphson's outcome (0 not solved, 1 converged,
+    # 2 not) and updates, the conditioning measure, 1/κ, the checks' margins, the quantities, and
+    # whether it is outside a candidate region (failed, or below one that failed)
     v_all = np.empty((kk, m))
     b_all = np.zeros((kk, m, k))
-    v = np.empty(m)
-    h = np.empty(m)
-    jv = np.empty((m, m))
-    ju = np.empty((m, k))
-    jvs = np.empty((m, m))
-    step = np.empty(m)
-    w = np.empty((m, m))
-    r = np.empty(m)
-    col = np.empty(m)
-    chk = np.empty(max(n_checks, 1))
-    q = np.empty(max(n_q, 1))
-    acc = np.empty(max(n_q, 1))
-    need_q = n_q > 0 and (need_value or n_path > 0)  # a path check needs the quantities at every configuration
-    q_at = np.empty((kk if need_q else 1, max(n_q, 1)))  # each configuration's quantities, for its children
+    ok_at = np.zeros(kk, dtype=np.int8)
+    it_at = np.zeros(kk, dtype=np.int64)
+    meas_at = np.empty(kk)
+    ik_at = np.zeros(kk)
+    chk_at = np.empty((kk if n_checks > 0 else 1, max(n_checks, 1)))
+    q_at = np.empty((kk if need_q else 1, max(n_q, 1)))
+    dead = np.zeros(kk, dtype=np.bool_)
     run_at = np.zeros((kk if need_q else 1, max(n_q, 1)))  # running integrals from the root
+    acc = np.empty(max(n_q, 1))
+    wk = work_arrays(m, k, n_checks, n_q)
     root = order[0]
     stop_early = OWN_MARGIN and not need_value and not candidate
     pr = probe[d]
@@ -301,14 +422,28 @@ def design(d, P, C0, U, parent, order, dscale, S, reducers, n_checks, n_constrai
     for phase in range(phases):
         if phase == 1:
             seq = order
+        ok_at[:] = 0
+        dead[:] = False
+        root_fails, det = solve_configuration(root, True, p, C, U, parent, dscale, S, k, scale, weights, np.nan,
+                                              index, need_q, n_checks, wk, v_all, b_all, ok_at, it_at, meas_at,
+                                              ik_at, chk_at, q_at, dead)
+        root_sign = sign(det)
+        if not (ok_at[root] == 2 or (stop_early and root_fails)):
+            if split.shape[0] > 1 and phase == phases - 1:
+                solve_parts(split, split_len, stop_early, p, C, U, parent, dscale, S, k, scale, weights, root_sign,
+                            index, need_q, n_checks, n_q, v_all, b_all, ok_at, it_at, meas_at, ik_at, chk_at, q_at,
+                            dead)
+            else:
+                solve_list(seq, 1, seq.size, stop_early, p, C, U, parent, dscale, S, k, scale, weights, root_sign,
+                           index, need_q, n_checks, wk, v_all, b_all, ok_at, it_at, meas_at, ik_at, chk_at, q_at,
+                           dead)
+        # the configurations' tests and quantities, read in tree order
         for j in range(n_q):
             acc[j] = np.inf if reducers[j] == MIN else (-np.inf if reducers[j] == MAX else 0.0)
-        initial_guess(p, U[root], C, v)
         first = kk  # tree position of the first failure (kk: none)
         fcode = OK
         least = np.inf  # the least margin met, over configurations and tests
         unknown = False  # a margin was NaN
-        root_sign = np.nan
         cmin = np.inf
         total = 0
         closed = True
@@ -316,40 +451,20 @@ def design(d, P, C0, U, parent, order, dscale, S, reducers, n_checks, n_constrai
         reached = 0
         for pos in range(seq.size):
             i = seq[pos]
-            u = U[i]
             if pos > 0 and dead[parent[i]]:
-                dead[i] = True
                 continue
-            if pos > 0:  # predictor, eq. (8), from the parent's solution
-                a = parent[i]
-                for s in range(m):
-                    dv = 0.0
-                    for t in range(k):
-                        dv += b_all[a, s, t] * (u[t] - U[a, t])
-                    v[s] = v_all[a, s] + (dv if math.isfinite(dv) else 0.0)
-            ok, it = newton(p, u, v, C, scale, iter_max, tol, h, jvs, step, w, r, jv, ju)
             for s in range(m):
-                V[d, i, s] = v[s]
-                v_all[i, s] = v[s]
-            IT[d, i] = it
-            total += it
-            if not ok:
+                V[d, i, s] = v_all[i, s]
+            IT[d, i] = it_at[i]
+            total += it_at[i]
+            if ok_at[i] != 1:
                 if candidate and pos > 0:
-                    dead[i] = True
                     continue
                 if first == kk:
                     first, fcode = pos, NR
                 closed = False
                 break
-            if not TOGETHER:  # else newton's last call gave them at v
-                jac_v(p, u, v, C, jv)
-                jac_u(p, u, v, C, ju)
-            if OWN_CONDITIONING and mode == PARTITIONED:  # the mechanism's own normalised measure, no sign rule
-                measure, det = conditioning_measure(p, u, v, jv, ju, C), np.nan
-            else:
-                measure, det = conditioning(mode, jv, ju, dscale, root_sign, jvs, w)
-            if pos == 0:
-                root_sign = sign(det)
+            measure = meas_at[i]
             if measure < cmin:
                 cmin = measure
             cm = (measure - eps) / eps if eps > 0 else measure  # ≥ 0 exactly where measure ≥ eps
@@ -361,70 +476,51 @@ def design(d, P, C0, U, parent, order, dscale, S, reducers, n_checks, n_constrai
             out_here = not measure >= eps
             if out_here and first == kk and counts:
                 first, fcode = pos, CONDITIONING
-            # B_vu = −J_v⁻¹ J_u for the children (0 where J_v is singular, or J_u is 0: no predictor)
-            moves = False
-            for s in range(m):
-                for t in range(k):
-                    if ju[s, t] != 0.0:
-                        moves = True
-            for t in range(k if moves else 0):
-                for s in range(m):
-                    col[s] = -ju[s, t]
-                if solve(jv, col, step, w, r):
-                    for s in range(m):
-                        b_all[i, s, t] = step[s]
             ik = 0.0
-            if index:  # the dexterity of the kinematic Jacobian J (m, k): joint rates from input rates
-                if OWN_KINEMATIC_JACOBIAN:
-                    kinematic_jacobian(p, u, v, jv, ju, C, kin)
-                else:
-                    kin[:, :] = b_all[i]
-                ik = inverse_condition(kin, weights)
+            if index:
+                ik = ik_at[i]
                 if counts and ik_eps > 0:
                     least = min(least, (ik - ik_eps) / ik_eps)
                 if not ik >= ik_eps:
                     out_here = True
                     if first == kk and counts:
                         first, fcode = pos, DEXTERITY
-            if n_checks > 0:
-                checks(p, u, v, jv, ju, C, chk)
-                for j in range(n_checks):
-                    if counts:
-                        if math.isnan(chk[j]):
-                            unknown = True
-                        else:
-                            least = min(least, chk[j])
-                    if not chk[j] >= 0.0:
-                        out_here = True
-                        if first == kk and counts:
-                            first, fcode = pos, CHECK + j
+            for j in range(n_checks):
+                cj = chk_at[i, j]
+                if counts:
+                    if math.isnan(cj):
+                        unknown = True
+                    else:
+                        least = min(least, cj)
+                if not cj >= 0.0:
+                    out_here = True
+                    if first == kk and counts:
+                        first, fcode = pos, CHECK + j
             if candidate and pos > 0 and out_here:
-                dead[i] = True
                 continue
             reached += 1
             if need_q:
-                quantities(p, u, v, jv, ju, C, q)
                 length = 0.0  # ‖u − u_parent‖, the edge of the trapezoidal rule
+                a = parent[i]
                 if pos > 0:
-                    a = parent[i]
                     for t in range(k):
-                        du = u[t] - U[a, t]
+                        du = U[i, t] - U[a, t]
                         length += du * du
                     length = math.sqrt(length)  # |Δu| exactly where k = 1
                 for j in range(n_q):
                     red = reducers[j]
-                    q_at[i, j] = q[j]
+                    qj = q_at[i, j]
                     if red == MIN:
-                        acc[j] = min(acc[j], q[j])
+                        acc[j] = min(acc[j], qj)
                     elif red == MAX:
-                        acc[j] = max(acc[j], q[j])
+                        acc[j] = max(acc[j], qj)
                     elif red == INTEGRAL:
                         if pos > 0:
-                            piece = 0.5 * (q[j] + q_at[a, j]) * length
+                            piece = 0.5 * (qj + q_at[a, j]) * length
                             run_at[i, j] = run_at[a, j] + piece
                             acc[j] += piece
                     else:
-                        acc[j] += q[j]
+                        acc[j] += qj
                 if pos > 0:  # the path checks, after the checks: the running integral at i, ≥ 0 passes
                     for j in range(n_path):
                         pm = run_at[i, path_q[j]]
@@ -472,21 +568,22 @@ def design(d, P, C0, U, parent, order, dscale, S, reducers, n_checks, n_constrai
 
 
 @njit(parallel=True, **JIT)
-def run_parallel(P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints, path_q, probe,
-                 feasible, code, where, iters, cond_min, margin, raw, V, IT):  # pragma: no cover - compiled
-    """``design`` for every row of P, designs shared among numba's threads."""
+def run_parallel(P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints, path_q, probe, split,
+                 split_len, feasible, code, where, iters, cond_min, margin, raw, V, IT):  # pragma: no cover - compiled
+    """``design`` for every row of P, designs shared among numba's threads (split: none)."""
     for d in prange(P.shape[0]):
-        design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints, path_q, probe,
-               feasible, code, where, iters, cond_min, margin, raw, V, IT)
+        design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints, path_q, probe, split,
+               split_len, feasible, code, where, iters, cond_min, margin, raw, V, IT)
 
 
 @njit(**JIT)
-def run_serial(P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints, path_q, probe,
-               feasible, code, where, iters, cond_min, margin, raw, V, IT):  # pragma: no cover - compiled
-    """The same, on the calling thread (a forked child, or a batch of one)."""
+def run_serial(P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints, path_q, probe, split,
+               split_len, feasible, code, where, iters, cond_min, margin, raw, V, IT):  # pragma: no cover - compiled
+    """The same, on the calling thread (a forked child, a small batch), or, for one design with
+    rows in split, its configurations shared among numba's threads."""
     for d in range(P.shape[0]):
-        design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints, path_q, probe,
-               feasible, code, where, iters, cond_min, margin, raw, V, IT)
+        design(d, P, C, U, parent, order, dscale, S, reducers, n_checks, n_constraints, path_q, probe, split,
+               split_len, feasible, code, where, iters, cond_min, margin, raw, V, IT)
 
 
 @njit(**JIT)

@@ -148,15 +148,21 @@ def conditioning(mode, jv, ju, dscale, root_sign, scaled, w):  # pragma: no cove
     return measure, det
 
 
+# 1/κ₂ at or above this comes from the Gram matrix's extreme eigenvalues, which square κ: their
+# relative error, about n·ε·κ², is below 1e-12 there (κ ≤ 20); below it, one-sided Jacobi
+GRAM_FLOOR = 0.05
+
+
 @njit(**JIT)
 def inverse_condition(j, weights):  # pragma: no cover - compiled
     """1/κ₂ of j·diag(weights) (σ_min/σ_max over min(m, k) singular values, in [0, 1]); 0 where
     it is not finite (a singular or non-finite j): the dexterity of a kinematic Jacobian.
 
-    One-sided Jacobi (Hestenes): plane rotations make the columns (or, for a wide matrix, the
-    rows) mutually orthogonal, and the singular values are then their norms. It keeps high
-    relative accuracy in σ_min and needs no workspace from LAPACK, whose call dominated the
-    index's cost on 6 × 6 matrices."""
+    First from the extreme eigenvalues of the Gram matrix (AᵀA or AAᵀ, the smaller; sym_extremes:
+    a tenth of the Jacobi sweeps' cost on 6 × 6), sqrt(λ_min/λ_max), where that is at least
+    GRAM_FLOOR; below it, where squaring κ would cost digits, by one-sided Jacobi (Hestenes):
+    plane rotations make the columns (or, for a wide matrix, the rows) mutually orthogonal, and
+    the singular values are then their norms, with high relative accuracy in σ_min."""
     m, k = j.shape
     wide = m < k
     nc, nr = (m, k) if wide else (k, m)
@@ -170,6 +176,21 @@ def inverse_condition(j, weights):  # pragma: no cover - compiled
                 a[r, t] = x
             else:
                 a[t, r] = x
+    gram = np.empty((nc, nc))
+    for p in range(nc):
+        for q in range(p, nc):
+            x = 0.0
+            for r in range(nr):
+                x += a[p, r] * a[q, r]
+            gram[p, q] = x
+            gram[q, p] = x
+    lo, hi = sym_extremes(gram, np.empty(nc), np.empty(nc))
+    if hi > 0 and lo > 0 and math.isfinite(hi):
+        ratio = math.sqrt(lo / hi)
+        if ratio >= GRAM_FLOOR and ratio <= 1.0:
+            return ratio
+        if ratio > 1.0:  # equal eigenvalues, λ_min a rounding above λ_max
+            return 1.0
     for _ in range(60):
         rotated = False
         for p in range(nc - 1):
@@ -200,3 +221,277 @@ def inverse_condition(j, weights):  # pragma: no cover - compiled
         lo, hi = min(lo, norm), max(hi, norm)
     ratio = math.sqrt(lo / hi) if hi > 0 else 0.0
     return ratio if math.isfinite(ratio) else 0.0
+
+
+# -- extreme eigenvalues of a small symmetric matrix (the Gram matrix of a kinematic Jacobian) ----
+EPS = 2.220446049250313e-16  # machine epsilon (spacing of doubles at 1)
+EPS2 = 0.25 * EPS * EPS  # the square of the unit round-off, as LAPACK's dsterf
+SAFMIN = 2.2250738585072014e-308
+
+
+@njit(inline="always", **JIT)
+def householder_row(z, e, i):  # pragma: no cover - compiled
+    """Step i of tridiagonalise (row i annihilated left of its sub-diagonal); inlined with i a
+    constant, so that the compiler can unroll its short loops."""
+    l = i - 1
+    h = 0.0
+    if l > 0:
+        for k in range(i):
+            h += z[i, k] * z[i, k]
+        scale = 1.0
+        if not (h > 1e-150 and h < 1e150):  # zero, tiny, huge (or not a number): tred2's scaling
+            scale = 0.0
+            for k in range(i):
+                scale += abs(z[i, k])
+            h = 0.0
+            if scale != 0.0:
+                inv_scale = 1.0 / scale  # one division per row, not one per element
+                for k in range(i):
+                    z[i, k] *= inv_scale
+                    h += z[i, k] * z[i, k]
+        if scale == 0.0:
+            e[i] = z[i, l]
+        else:
+            f = z[i, l]
+            g = -math.sqrt(h) if f >= 0.0 else math.sqrt(h)
+            e[i] = scale * g
+            h -= f * g
+            z[i, l] = f - g
+            inv_h = 1.0 / h
+            f = 0.0
+            for j in range(i):
+                g = 0.0
+                for k in range(j + 1):
+                    g += z[j, k] * z[i, k]
+                for k in range(j + 1, i):
+                    g += z[k, j] * z[i, k]
+                e[j] = g * inv_h
+                f += e[j] * z[i, j]
+            hh = 0.5 * f * inv_h
+            for j in range(i):
+                f = z[i, j]
+                g = e[j] - hh * f
+                e[j] = g
+                for k in range(j + 1):
+                    z[j, k] -= f * e[k] + g * z[i, k]
+    else:
+        e[i] = z[i, l]
+
+
+@njit(**JIT)
+def tridiagonalise(z, d, e):  # pragma: no cover - compiled
+    """Householder reduction of the symmetric n×n z (overwritten) to tridiagonal form: diagonal
+    d[0:n], sub-diagonal e[0:n-1] (e[n-1] = 0); eigenvalues only (tred2 without the accumulation
+    of the transformations). A row is scaled by the sum of its magnitudes (tred2's guard against
+    under- and overflow of h) only where its sum of squares is outside [1e-150, 1e150]; divisions
+    by that scale and by h are multiplications by their reciprocals (one division each per row)."""
+    n = d.size
+    for i in range(n - 1, 0, -1):
+        householder_row(z, e, i)
+    for i in range(n):
+        d[i] = z[i, i]
+    for i in range(1, n):
+        e[i - 1] = e[i]
+    e[n - 1] = 0.0
+
+
+@njit(inline="always", **JIT)
+def eig2(a, b, c):  # pragma: no cover - compiled
+    """Eigenvalues of [[a, b], [b, c]], larger in magnitude first (LAPACK's dlae2)."""
+    sm = a + c
+    adf = abs(a - c)
+    ab = abs(b + b)
+    if abs(a) > abs(c):
+        acmx, acmn = a, c
+    else:
+        acmx, acmn = c, a
+    if adf > ab:
+        rt = adf * math.sqrt(1.0 + (ab / adf) ** 2)
+    elif adf < ab:
+        rt = ab * math.sqrt(1.0 + (adf / ab) ** 2)
+    else:
+        rt = ab * 1.4142135623730951
+    if sm == 0.0:
+        return 0.5 * rt, -0.5 * rt
+    rt1 = 0.5 * (sm - rt) if sm < 0.0 else 0.5 * (sm + rt)
+    return rt1, (acmx / rt1) * acmn - (b / rt1) * b
+
+
+@njit(**JIT)
+def ql_root_free(d, e2):  # pragma: no cover - compiled
+    """(λ_min, λ_max) of the tridiagonal with diagonal d and squared sub-diagonal e2 (both
+    overwritten): the implicit QL iteration in the root-free form of Pal, Walker and Kahan
+    (LAPACK's dsterf), no square root in its inner loop; (nan, nan) if it does not converge."""
+    n = d.size
+    jtot = 0
+    l = 0
+    while l < n:
+        m = n - 1
+        for mm in range(l, n - 1):
+            if e2[mm] <= EPS2 * abs(d[mm] * d[mm + 1]) + SAFMIN:
+                m = mm
+                break
+        if m < n - 1:
+            e2[m] = 0.0
+        if m == l:  # d[l] is an eigenvalue
+            l += 1
+            continue
+        if m == l + 1:  # a 2×2 block
+            d[l], d[l + 1] = eig2(d[l], math.sqrt(e2[l]), d[l + 1])
+            e2[l] = 0.0
+            l += 2
+            continue
+        if jtot == 30 * n:
+            return math.nan, math.nan
+        jtot += 1
+        p = d[l]
+        rte = math.sqrt(e2[l])
+        sigma = (d[l + 1] - p) / (2.0 * rte)
+        r = math.sqrt(sigma * sigma + 1.0)
+        sigma = p - rte / (sigma + (r if sigma >= 0.0 else -r))
+        c = 1.0
+        s = 0.0
+        gamma = d[m] - sigma
+        p = gamma * gamma
+        for i in range(m - 1, l - 1, -1):
+            bb = e2[i]
+            r = p + bb
+            if i != m - 1:
+                e2[i + 1] = s * r
+            oldc = c
+            c = p / r
+            s = bb / r
+            oldgam = gamma
+            alpha = d[i]
+            gamma = c * (alpha - sigma) - s * oldgam
+            d[i + 1] = oldgam + (alpha - gamma)
+            p = (gamma * gamma) / c if c != 0.0 else oldc * bb
+        e2[l] = s * p
+        d[l] = sigma + gamma
+    lo = d[0]
+    hi = d[0]
+    for i in range(1, n):
+        lo = min(lo, d[i])
+        hi = max(hi, d[i])
+    return lo, hi
+
+
+@njit(inline="always", **JIT)
+def laguerre_step(x, p, dp, ddp, n):  # pragma: no cover - compiled
+    """Laguerre's correction at x from p, p′, p″ of a degree-n polynomial with real roots:
+    x − step is the next iterate (cubic convergence to a simple root, monotone from outside
+    the roots)."""
+    inv_p = 1.0 / p
+    g = dp * inv_p
+    h = g * g - ddp * inv_p
+    rad = math.sqrt(max(0.0, (n - 1) * (n * h - g * g)))
+    return n / (g + rad if g >= 0.0 else g - rad)
+
+
+@njit(inline="always", **JIT)
+def laguerre_done(a, a_prev, x):  # pragma: no cover - compiled
+    """Whether a Laguerre chain has converged after the step a (the one before it: a_prev): the
+    step itself is below a few units of round-off (relative to x, or absolute against ‖T‖ ~ 1),
+    or the next one will be (no prediction after the first step: a_prev = 0). Near a simple root
+    the error goes as e_{k+1} ≈ C·e_k³, so the next step is about a·(a/a_prev)³; stopping where 16
+    times that is below the same round-off saves the step that would only confirm convergence
+    (4.39 → 3.46 steps per matrix on the platform's matrices near G; the extremes at most ~1 ε
+    apart from those of the run to a negligible step)."""
+    if not (abs(a) > 2.0 * EPS * abs(x) and abs(a) > 8.0 * EPS):
+        return True
+    r = a / a_prev
+    nxt = 16.0 * abs(a) * (r * r * abs(r))
+    return not (nxt > 2.0 * EPS * abs(x) and nxt > 8.0 * EPS)
+
+
+@njit(**JIT)
+def laguerre_extremes(d, e2, upper, cap):  # pragma: no cover - compiled
+    """(λ_min, λ_max, converged) of the tridiagonal (d, squared sub-diagonal e2, entries of order
+    one): Laguerre's method on det(T − x) from x = 0 towards λ_min and from the Gershgorin bound
+    ``upper`` towards λ_max, the two chains in one loop (the CPU overlaps them). p, p′, p″ come
+    from the three-term recurrence of the leading minors. Stops where the step is below a few
+    units of round-off (relative, or absolute against ‖T‖ ~ 1, the accuracy any backward-stable
+    method reaches for λ_min); not converged after ``cap`` steps (clustered eigenvalues, where
+    Laguerre is only linear), or where the next step is predicted to be that small (laguerre_done).
+    A leading minor ≤ 0 at 0 (T not positive definite) gives λ_min = 0."""
+    n = d.size
+    xl = 0.0
+    xh = upper
+    done_l = False
+    done_h = False
+    al_prev = 0.0  # the previous step of each chain (none yet: no prediction)
+    ah_prev = 0.0
+    for it in range(cap):
+        pl, pl0, ql, ql0, rl, rl0 = d[0] - xl, 1.0, -1.0, 0.0, 0.0, 0.0
+        ph, ph0, qh, qh0, rh, rh0 = d[0] - xh, 1.0, -1.0, 0.0, 0.0, 0.0
+        minor = pl
+        for i in range(1, n):
+            b = e2[i - 1]
+            al = d[i] - xl
+            ah = d[i] - xh
+            pl, pl0, ql, ql0, rl, rl0 = al * pl - b * pl0, pl, al * ql - pl - b * ql0, ql, al * rl - 2.0 * ql - b * rl0, rl
+            ph, ph0, qh, qh0, rh, rh0 = ah * ph - b * ph0, ph, ah * qh - ph - b * qh0, qh, ah * rh - 2.0 * qh - b * rh0, rh
+            minor = min(minor, pl)
+        if it == 0 and not minor > 0.0:
+            done_l = True  # λ_min ≤ 0 (or not a number): xl stays 0
+        if not done_l:
+            a = laguerre_step(xl, pl, ql, rl, n)
+            xl -= a
+            done_l = laguerre_done(a, al_prev, xl)
+            al_prev = a
+        if not done_h:
+            a = laguerre_step(xh, ph, qh, rh, n)
+            xh -= a
+            done_h = laguerre_done(a, ah_prev, xh)
+            ah_prev = a
+        if done_l and done_h:
+            return xl, xh, True
+    return xl, xh, False
+
+
+@njit(**JIT)
+def sym_extremes(z, d, e):  # pragma: no cover - compiled
+    """(λ_min, λ_max) of a symmetric positive semi-definite n×n matrix (z is overwritten; d, e
+    are work arrays); λ_min = 0 where the matrix is not positive definite, (nan, nan) where an
+    entry is not finite.
+
+    Householder reduction to tridiagonal form T, scaled by a power of two (exact) so that its
+    largest entry is in [½, 1), then Laguerre's method for the two extreme roots of det(T − x)
+    (laguerre_extremes: about four steps of two interleaved chains, no division inside the
+    recurrences). Where T splits (a sub-diagonal entry negligible: the equal eigenvalues of
+    the platform's symmetric poses) or Laguerre is slow to converge (eigenvalues in a
+    cluster), the root-free QL iteration finds all n instead (ql_root_free).
+    """
+    tridiagonalise(z, d, e)
+    return tridiagonal_extremes(d, e)
+
+
+@njit(**JIT)
+def tridiagonal_extremes(d, e):  # pragma: no cover - compiled
+    """(λ_min, λ_max) of sym_extremes from the tridiagonal form (diagonal d, sub-diagonal e;
+    both overwritten)."""
+    n = d.size
+    anorm = 0.0
+    upper = -math.inf
+    total = 0.0  # not finite where an entry is not (max() would pass over a nan)
+    for i in range(n):
+        total += d[i] + e[i]
+        anorm = max(anorm, max(abs(d[i]), abs(e[i])))
+        upper = max(upper, d[i] + abs(e[i]) + (abs(e[i - 1]) if i > 0 else 0.0))
+    if not math.isfinite(total) or not math.isfinite(anorm) or not math.isfinite(upper):
+        return math.nan, math.nan
+    if anorm == 0.0:
+        return 0.0, 0.0
+    scale = math.ldexp(1.0, -math.frexp(anorm)[1])
+    split = False
+    for i in range(n):
+        d[i] *= scale
+        e[i] = (e[i] * scale) * (e[i] * scale)
+    for i in range(n - 1):
+        split = split or e[i] <= EPS2 * abs(d[i] * d[i + 1]) + SAFMIN
+    if not split:
+        lo, hi, ok = laguerre_extremes(d, e, upper * scale, 12)
+        if ok:
+            return lo / scale, hi / scale
+    lo, hi = ql_root_free(d, e)
+    return lo / scale, hi / scale

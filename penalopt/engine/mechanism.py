@@ -37,12 +37,18 @@ import numpy as np
 from ..mechanisms.base import AssemblySettings, Capabilities, Mechanism, MechanismResult, Threshold
 from ..mechanisms.loop import GLOBAL, SCALED, MechanismContractError
 from . import build
-from .tree import sequence_tree, tree_order
+from .tree import sequence_tree, split_subtrees, tree_order
 
 REDUCERS = {"sum": 0, "mean": 1, "min": 2, "max": 3, "integral": 4}
 MODES = {"partitioned": 0, "scaled": 1, "global": 2}
 _LOCK = threading.Lock()  # numba's work-queue layer aborts if two threads launch parallel kernels at once
 _KERNELS: dict[type, object] = {}
+
+
+def numba_threads() -> int:
+    import numba
+
+    return numba.get_num_threads()
 
 
 class EngineMechanism(Mechanism):
@@ -66,6 +72,10 @@ class EngineMechanism(Mechanism):
     # they save on a few designs of a light mechanism (measured on the slider-crank example, 72
     # configurations: 10 designs took 2.7× longer threaded than serial on a loaded 2-core machine)
     parallel_from: ClassVar[int] = 32
+    # a single design (the simplex's trial points, a border search's steps) has its configurations
+    # shared among numba's threads, whole subtrees of the root each, where the tree has at least
+    # this many (a workspace of parallel-robot poses; a motion is one subtree and never splits)
+    split_from: ClassVar[int] = 256
 
     initial_guess = residual = quantities = values = None
     jac_v = jac_u = residual_scale = checks = constraints = kinematic_jacobian = prepare = jacobians = None
@@ -193,12 +203,26 @@ class EngineMechanism(Mechanism):
                "raw": np.full((n, len(self.objectives)), np.nan), "v": np.full((n, kk, m), np.nan),
                "iterations_at": np.zeros((n, kk), dtype=np.int64)}
         module = self.kernel()
-        fn = module.run_serial if n < self.parallel_from or forked() else module.run_parallel
+        child = forked()
+        fn = module.run_serial if n < self.parallel_from or child else module.run_parallel
+        split, split_len = self._split(1 if child or n > 1 else numba_threads())
         with _LOCK:
             fn(p, self.c, self.u_kernel, self.parent, self.order, self.dscale, self.kernel_settings(need_value),
                self.reducer_codes, len(self.check_codes), len(self.constraint_names), self.path_quantities, probe,
-               *out.values())
+               split, split_len, *out.values())
         return out
+
+    def _split(self, parts: int) -> tuple[np.ndarray, np.ndarray]:
+        """One design's configurations shared among ``parts`` threads (tree.split_subtrees), where the
+        tree has at least ``split_from`` configurations and the root two or more subtrees; else no
+        rows (the design is solved on one thread). Cached per thread count."""
+        cache = self.__dict__.setdefault("_split_cache", {})
+        if parts not in cache:
+            rows, lengths = split_subtrees(self.order, self.parent, parts) if parts > 1 else (None, None)
+            if rows is None or self.order.size < self.split_from or np.count_nonzero(lengths) < 2:
+                rows, lengths = np.full((0, 1), -1, dtype=np.int64), np.zeros(0, dtype=np.int64)
+            cache[parts] = (rows, lengths)
+        return cache[parts]
 
     def kernel_settings(self, need_value: bool) -> np.ndarray:
         """The settings array S the kernel reads (kernel.py, S_ITER_MAX …)."""

@@ -85,3 +85,37 @@ def tree_order(parent: np.ndarray) -> np.ndarray:
         raise ValueError(f"configurations {np.flatnonzero(depth < 0)[:5].tolist()} are not reached from the root "
                          "(the parents form a cycle)")
     return np.lexsort((np.arange(k), depth)).astype(np.int64)
+
+
+def split_subtrees(order: np.ndarray, parent: np.ndarray, parts: int) -> tuple[np.ndarray, np.ndarray]:
+    """Share the configurations after the root among ``parts`` threads, whole subtrees each.
+
+    Every configuration but the root descends from one child of the root; a thread takes whole
+    child subtrees (largest first, to the least loaded thread), so that each configuration's
+    parent is solved before it in the same thread, or is the root. ``order`` is tree_order(parent).
+    Returns (orders (parts, L), lengths (parts,)): each row a thread's configurations in the
+    global order, padded with −1.
+    """
+    home = int(order[0])
+    npose = order.size
+    root = np.empty(npose, dtype=np.int64)  # the child of the root each configuration descends from
+    root[home] = -1
+    for q in order[1:]:
+        p = int(parent[q])
+        root[q] = q if p == home else root[p]
+    subtrees = [int(r) for r in order[1:] if root[r] == r]
+    size = {r: 0 for r in subtrees}
+    for q in order[1:]:
+        size[int(root[q])] += 1
+    load = [0] * parts
+    owner = {}
+    for r in sorted(subtrees, key=lambda r: (-size[r], r)):
+        k = min(range(parts), key=lambda i: (load[i], i))
+        owner[r] = k
+        load[k] += size[r]
+    rows = [[int(q) for q in order[1:] if owner[int(root[q])] == k] for k in range(parts)]
+    width = max(1, max(len(r) for r in rows))
+    orders = np.full((parts, width), -1, dtype=np.int64)
+    for k, r in enumerate(rows):
+        orders[k, : len(r)] = r
+    return orders, np.array([len(r) for r in rows], dtype=np.int64)

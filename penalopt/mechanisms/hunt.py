@@ -372,12 +372,12 @@ class HuntPlatform(Mechanism):
                                conditioning=det_min, margin=margin, fail_index=pose)
 
     def _split_orders(self, parts: int) -> tuple[np.ndarray, np.ndarray]:
-        """The workspace's poses shared among ``parts`` threads (hunt_kernel.split_orders), cached."""
-        from .hunt_kernel import split_orders
+        """The workspace's poses shared among ``parts`` threads (engine.tree.split_subtrees), cached."""
+        from ..engine.tree import split_subtrees
 
         cache = self.__dict__.setdefault("_split_cache", {})
         if parts not in cache:
-            cache[parts] = split_orders(self.workspace.order, self.workspace.parent, parts)
+            cache[parts] = split_subtrees(self.workspace.order, self.workspace.parent, parts)
         return cache[parts]
 
     def margin(self, designs: np.ndarray, at: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:

@@ -15,7 +15,7 @@ one round updates every unfinished leg, so the six dependency chains overlap; ea
 iterates, count and verdict are bit for bit those of a leg solved alone).
 
 κ comes from the extreme eigenvalues of the symmetric 6×6 matrix M Mᵀ: κ = sqrt(λ_max/λ_min)
-(_sym_eig_extremes: Householder tridiagonalisation, then Laguerre's method from both ends of
+(_sym_eig_extremes, engine/linalg.py: Householder tridiagonalisation, then Laguerre's method from both ends of
 the spectrum, the root-free QL iteration where the tridiagonal splits or the extremes are
 clustered). The sweep gathers eight solved poses at a time and reduces their matrices side
 by side (_lane_flush), the same operations per pose, so that the CPU overlaps eight chains. Squaring loses digits only where κ is huge (above ~1e7), where 1/κ contributes
@@ -31,6 +31,8 @@ import os
 import numba
 import numpy as np
 from numba import njit, prange
+
+from ..engine.linalg import householder_row, tridiagonal_extremes
 
 
 def _choose_threading_layer() -> str:
@@ -75,74 +77,19 @@ def _cross(a0, a1, a2, b0, b1, b2):
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
-_EPS = 2.220446049250313e-16  # machine epsilon (spacing of doubles at 1)
-_EPS2 = 0.25 * _EPS * _EPS  # the square of the unit round-off, as LAPACK's dsterf
-_SAFMIN = 2.2250738585072014e-308
-
-
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _householder_row(z, e, i):
-    """Step i of _tridiagonalise (row i annihilated left of its sub-diagonal); inlined with i a
-    constant, so that the compiler can unroll its short loops."""
-    l = i - 1
-    h = 0.0
-    if l > 0:
-        for k in range(i):
-            h += z[i, k] * z[i, k]
-        scale = 1.0
-        if not (h > 1e-150 and h < 1e150):  # zero, tiny, huge (or not a number): tred2's scaling
-            scale = 0.0
-            for k in range(i):
-                scale += abs(z[i, k])
-            h = 0.0
-            if scale != 0.0:
-                inv_scale = 1.0 / scale  # one division per row, not one per element
-                for k in range(i):
-                    z[i, k] *= inv_scale
-                    h += z[i, k] * z[i, k]
-        if scale == 0.0:
-            e[i] = z[i, l]
-        else:
-            f = z[i, l]
-            g = -math.sqrt(h) if f >= 0.0 else math.sqrt(h)
-            e[i] = scale * g
-            h -= f * g
-            z[i, l] = f - g
-            inv_h = 1.0 / h
-            f = 0.0
-            for j in range(i):
-                g = 0.0
-                for k in range(j + 1):
-                    g += z[j, k] * z[i, k]
-                for k in range(j + 1, i):
-                    g += z[k, j] * z[i, k]
-                e[j] = g * inv_h
-                f += e[j] * z[i, j]
-            hh = 0.5 * f * inv_h
-            for j in range(i):
-                f = z[i, j]
-                g = e[j] - hh * f
-                e[j] = g
-                for k in range(j + 1):
-                    z[j, k] -= f * e[k] + g * z[i, k]
-    else:
-        e[i] = z[i, l]
+# the extreme eigenvalues of B (engine/linalg.py, shared with the engine's dexterity index); the
+# 6×6 reduction is unrolled here (each Householder row inlined with its index a constant)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _tridiagonalise(z, d, e):
-    """Householder reduction of the symmetric 6×6 z (overwritten) to tridiagonal form:
-    diagonal d[0:6], sub-diagonal e[0:5] (e[5] = 0); eigenvalues only (tred2 without the
-    accumulation of the transformations). A row is scaled by the sum of its magnitudes (tred2's
-    guard against under- and overflow of h) only where its sum of squares is outside [1e-150,
-    1e150]; divisions by that scale and by h are multiplications by their reciprocals (one
-    division each per row). Either change moves the results in the last bits only."""
+    """linalg.tridiagonalise for the 6×6 z, its five Householder rows unrolled."""
     n = 6
-    _householder_row(z, e, 5)
-    _householder_row(z, e, 4)
-    _householder_row(z, e, 3)
-    _householder_row(z, e, 2)
-    _householder_row(z, e, 1)
+    householder_row(z, e, 5)
+    householder_row(z, e, 4)
+    householder_row(z, e, 3)
+    householder_row(z, e, 2)
+    householder_row(z, e, 1)
     for i in range(n):
         d[i] = z[i, i]
     for i in range(1, n):
@@ -150,206 +97,11 @@ def _tridiagonalise(z, d, e):
     e[n - 1] = 0.0
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _eig2(a, b, c):
-    """Eigenvalues of [[a, b], [b, c]], larger in magnitude first (LAPACK's dlae2)."""
-    sm = a + c
-    adf = abs(a - c)
-    ab = abs(b + b)
-    if abs(a) > abs(c):
-        acmx, acmn = a, c
-    else:
-        acmx, acmn = c, a
-    if adf > ab:
-        rt = adf * math.sqrt(1.0 + (ab / adf) ** 2)
-    elif adf < ab:
-        rt = ab * math.sqrt(1.0 + (adf / ab) ** 2)
-    else:
-        rt = ab * 1.4142135623730951
-    if sm == 0.0:
-        return 0.5 * rt, -0.5 * rt
-    rt1 = 0.5 * (sm - rt) if sm < 0.0 else 0.5 * (sm + rt)
-    return rt1, (acmx / rt1) * acmn - (b / rt1) * b
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def _ql_root_free(d, e2):
-    """(λ_min, λ_max) of the tridiagonal with diagonal d and squared sub-diagonal e2 (both
-    overwritten): the implicit QL iteration in the root-free form of Pal, Walker and Kahan
-    (LAPACK's dsterf), no square root in its inner loop; (nan, nan) if it does not converge."""
-    n = 6
-    jtot = 0
-    l = 0
-    while l < n:
-        m = n - 1
-        for mm in range(l, n - 1):
-            if e2[mm] <= _EPS2 * abs(d[mm] * d[mm + 1]) + _SAFMIN:
-                m = mm
-                break
-        if m < n - 1:
-            e2[m] = 0.0
-        if m == l:  # d[l] is an eigenvalue
-            l += 1
-            continue
-        if m == l + 1:  # a 2×2 block
-            d[l], d[l + 1] = _eig2(d[l], math.sqrt(e2[l]), d[l + 1])
-            e2[l] = 0.0
-            l += 2
-            continue
-        if jtot == 30 * n:
-            return math.nan, math.nan
-        jtot += 1
-        p = d[l]
-        rte = math.sqrt(e2[l])
-        sigma = (d[l + 1] - p) / (2.0 * rte)
-        r = math.sqrt(sigma * sigma + 1.0)
-        sigma = p - rte / (sigma + (r if sigma >= 0.0 else -r))
-        c = 1.0
-        s = 0.0
-        gamma = d[m] - sigma
-        p = gamma * gamma
-        for i in range(m - 1, l - 1, -1):
-            bb = e2[i]
-            r = p + bb
-            if i != m - 1:
-                e2[i + 1] = s * r
-            oldc = c
-            c = p / r
-            s = bb / r
-            oldgam = gamma
-            alpha = d[i]
-            gamma = c * (alpha - sigma) - s * oldgam
-            d[i + 1] = oldgam + (alpha - gamma)
-            p = (gamma * gamma) / c if c != 0.0 else oldc * bb
-        e2[l] = s * p
-        d[l] = sigma + gamma
-    lo = d[0]
-    hi = d[0]
-    for i in range(1, n):
-        lo = min(lo, d[i])
-        hi = max(hi, d[i])
-    return lo, hi
-
-
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _laguerre_step(x, p, dp, ddp, n):
-    """Laguerre's correction at x from p, p′, p″ of a degree-n polynomial with real roots:
-    x − step is the next iterate (cubic convergence to a simple root, monotone from outside
-    the roots)."""
-    inv_p = 1.0 / p
-    g = dp * inv_p
-    h = g * g - ddp * inv_p
-    rad = math.sqrt(max(0.0, (n - 1) * (n * h - g * g)))
-    return n / (g + rad if g >= 0.0 else g - rad)
-
-
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _laguerre_done(a, a_prev, x):
-    """Whether a Laguerre chain has converged after the step a (the one before it: a_prev): the
-    step itself is below a few units of round-off (relative to x, or absolute against ‖T‖ ~ 1),
-    or the next one will be (no prediction after the first step: a_prev = 0). Near a simple root
-    the error goes as e_{k+1} ≈ C·e_k³, so the next step is about a·(a/a_prev)³; stopping where 16
-    times that is below the same round-off saves the step that would only confirm convergence
-    (4.39 → 3.46 steps per matrix on the platform's matrices near G; the extremes at most ~1 ε
-    apart from those of the run to a negligible step)."""
-    if not (abs(a) > 2.0 * _EPS * abs(x) and abs(a) > 8.0 * _EPS):
-        return True
-    r = a / a_prev
-    nxt = 16.0 * abs(a) * (r * r * abs(r))
-    return not (nxt > 2.0 * _EPS * abs(x) and nxt > 8.0 * _EPS)
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def _laguerre_extremes(d, e2, upper, cap):
-    """(λ_min, λ_max, converged) of the tridiagonal (d, squared sub-diagonal e2, entries of order
-    one): Laguerre's method on det(T − x) from x = 0 towards λ_min and from the Gershgorin bound
-    ``upper`` towards λ_max, the two chains in one loop (the CPU overlaps them). p, p′, p″ come
-    from the three-term recurrence of the leading minors. Stops where the step is below a few
-    units of round-off (relative, or absolute against ‖T‖ ~ 1, the accuracy any backward-stable
-    method reaches for λ_min); not converged after ``cap`` steps (clustered eigenvalues, where
-    Laguerre is only linear), or where the next step is predicted to be that small (_laguerre_done).
-    A leading minor ≤ 0 at 0 (T not positive definite) gives λ_min = 0."""
-    n = 6
-    xl = 0.0
-    xh = upper
-    done_l = False
-    done_h = False
-    al_prev = 0.0  # the previous step of each chain (none yet: no prediction)
-    ah_prev = 0.0
-    for it in range(cap):
-        pl, pl0, ql, ql0, rl, rl0 = d[0] - xl, 1.0, -1.0, 0.0, 0.0, 0.0
-        ph, ph0, qh, qh0, rh, rh0 = d[0] - xh, 1.0, -1.0, 0.0, 0.0, 0.0
-        minor = pl
-        for i in range(1, n):
-            b = e2[i - 1]
-            al = d[i] - xl
-            ah = d[i] - xh
-            pl, pl0, ql, ql0, rl, rl0 = al * pl - b * pl0, pl, al * ql - pl - b * ql0, ql, al * rl - 2.0 * ql - b * rl0, rl
-            ph, ph0, qh, qh0, rh, rh0 = ah * ph - b * ph0, ph, ah * qh - ph - b * qh0, qh, ah * rh - 2.0 * qh - b * rh0, rh
-            minor = min(minor, pl)
-        if it == 0 and not minor > 0.0:
-            done_l = True  # λ_min ≤ 0 (or not a number): xl stays 0
-        if not done_l:
-            a = _laguerre_step(xl, pl, ql, rl, n)
-            xl -= a
-            done_l = _laguerre_done(a, al_prev, xl)
-            al_prev = a
-        if not done_h:
-            a = _laguerre_step(xh, ph, qh, rh, n)
-            xh -= a
-            done_h = _laguerre_done(a, ah_prev, xh)
-            ah_prev = a
-        if done_l and done_h:
-            return xl, xh, True
-    return xl, xh, False
-
-
 @njit(cache=True, nogil=True, error_model="numpy")
 def _sym_eig_extremes(z, d, e):
-    """(λ_min, λ_max) of a symmetric positive semi-definite 6×6 matrix (z is overwritten; d, e
-    are work arrays); λ_min = 0 where the matrix is not positive definite, (nan, nan) where an
-    entry is not finite.
-
-    Householder reduction to tridiagonal form T, scaled by a power of two (exact) so that its
-    largest entry is in [½, 1), then Laguerre's method for the two extreme roots of det(T − x)
-    (_laguerre_extremes: about four steps of two interleaved chains, no division inside the
-    recurrences). Where T splits (a sub-diagonal entry negligible: the equal eigenvalues of
-    the platform's symmetric poses) or Laguerre is slow to converge (eigenvalues in a
-    cluster), the root-free QL iteration finds all six instead (_ql_root_free).
-    """
+    """linalg.sym_extremes of the 6×6 z (overwritten; d, e work arrays)."""
     _tridiagonalise(z, d, e)
-    return _tridiagonal_extremes(d, e)
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def _tridiagonal_extremes(d, e):
-    """(λ_min, λ_max) of _sym_eig_extremes from the tridiagonal form (diagonal d, sub-diagonal e;
-    both overwritten)."""
-    n = 6
-    anorm = 0.0
-    upper = -math.inf
-    total = 0.0  # not finite where an entry is not (max() would pass over a nan)
-    for i in range(n):
-        total += d[i] + e[i]
-        anorm = max(anorm, max(abs(d[i]), abs(e[i])))
-        upper = max(upper, d[i] + abs(e[i]) + (abs(e[i - 1]) if i > 0 else 0.0))
-    if not math.isfinite(total) or not math.isfinite(anorm) or not math.isfinite(upper):
-        return math.nan, math.nan
-    if anorm == 0.0:
-        return 0.0, 0.0
-    scale = math.ldexp(1.0, -math.frexp(anorm)[1])
-    split = False
-    for i in range(n):
-        d[i] *= scale
-        e[i] = (e[i] * scale) * (e[i] * scale)
-    for i in range(n - 1):
-        split = split or e[i] <= _EPS2 * abs(d[i] * d[i + 1]) + _SAFMIN
-    if not split:
-        lo, hi, ok = _laguerre_extremes(d, e, upper * scale, 12)
-        if ok:
-            return lo / scale, hi / scale
-    lo, hi = _ql_root_free(d, e)
-    return lo / scale, hi / scale
+    return tridiagonal_extremes(d, e)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -617,7 +369,7 @@ def _lane_put(lanes, nl, q, sv, rv, tr):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _lane_householder_row(z, e, w, i, n):
+def _lanehouseholder_row(z, e, w, i, n):
     """_householder_row for every lane (w[0]: h, w[1]: 1/h, w[2]: f, w[3]: hh, w[4]: g, w[5]:
     marks); a lane whose h would be scaled is marked (w[5] = 1), its numbers are not used."""
     l = i - 1
@@ -700,11 +452,11 @@ def _lane_flush(lanes, nl, lc, inv_kappa, m, b, wd, we):
                 z[c, a, ln] = w[0, ln]
     for ln in range(n):
         w[5, ln] = 0.0
-    _lane_householder_row(z, e, w, 5, n)
-    _lane_householder_row(z, e, w, 4, n)
-    _lane_householder_row(z, e, w, 3, n)
-    _lane_householder_row(z, e, w, 2, n)
-    _lane_householder_row(z, e, w, 1, n)
+    _lanehouseholder_row(z, e, w, 5, n)
+    _lanehouseholder_row(z, e, w, 4, n)
+    _lanehouseholder_row(z, e, w, 3, n)
+    _lanehouseholder_row(z, e, w, 2, n)
+    _lanehouseholder_row(z, e, w, 1, n)
     # the tridiagonal forms, each finished alone (_tridiagonal_extremes: Laguerre's steps differ
     # in number from pose to pose, and a lane would wait for the slowest)
     for ln in range(nl):
@@ -714,7 +466,7 @@ def _lane_flush(lanes, nl, lc, inv_kappa, m, b, wd, we):
             for i in range(1, 6):
                 we[i - 1] = e[i, ln]
             we[5] = 0.0
-            lo, hi = _tridiagonal_extremes(wd, we)
+            lo, hi = tridiagonal_extremes(wd, we)
             inv_kappa[Q[ln]] = _ratio(lo, hi)
         else:  # a row was to be scaled: this pose alone, by the scalar routine
             for i in range(6):
@@ -1022,43 +774,10 @@ def evaluate_designs(designs, offsets, rotations, order, parent, use_newton, ite
     return feasible, code, fail_pose, total_iter, det_min, assembled, gdi, margin
 
 
-def split_orders(order: np.ndarray, parent: np.ndarray, parts: int) -> tuple[np.ndarray, np.ndarray]:
-    """Share the poses after home among ``parts`` threads, whole subtrees of the continuation tree each.
-
-    Every pose but home descends from one child of home; a thread takes whole child subtrees
-    (largest first, to the least loaded thread), so that each pose's parent is solved before it
-    in the same thread, or is home. Returns (orders (parts, L), lengths (parts,)): each row the
-    thread's poses in the global order, padded with −1.
-    """
-    home = int(order[0])
-    npose = order.size
-    root = np.empty(npose, dtype=np.int64)  # the child of home each pose descends from
-    root[home] = -1
-    for q in order[1:]:
-        p = int(parent[q])
-        root[q] = q if p == home else root[p]
-    subtrees = [int(r) for r in order[1:] if root[r] == r]
-    size = {r: 0 for r in subtrees}
-    for q in order[1:]:
-        size[int(root[q])] += 1
-    load = [0] * parts
-    owner = {}
-    for r in sorted(subtrees, key=lambda r: (-size[r], r)):
-        k = min(range(parts), key=lambda i: (load[i], i))
-        owner[r] = k
-        load[k] += size[r]
-    rows = [[int(q) for q in order[1:] if owner[int(root[q])] == k] for k in range(parts)]
-    width = max(1, max(len(r) for r in rows))
-    orders = np.full((parts, width), -1, dtype=np.int64)
-    for k, r in enumerate(rows):
-        orders[k, : len(r)] = r
-    return orders, np.array([len(r) for r in rows], dtype=np.int64)
-
-
 @njit(parallel=True, cache=True, error_model="numpy")
 def evaluate_design_split(designs, offsets, rotations, order, parent, split, split_len, use_newton, iter_max, tol,
                           eps_det, need_value, probe):
-    """``evaluate_designs`` for a single design, its poses shared among threads (``split_orders``).
+    """``evaluate_designs`` for a single design, its poses shared among threads (engine.tree.split_subtrees).
 
     The home pose is solved first; then each thread sweeps its own subtrees of the continuation
     tree, in the global order, and stops at its own first failing pose. Every pose is computed
