@@ -250,6 +250,16 @@ def bench_engine(rep, quick: bool) -> None:
             note=f"{bad.sum()} infeasible of {len(x)}; the engine with its margin hidden (bisection) {calls[2]:.1f}; "
                  f"median with the margin {np.median(eb.model_calls[bad]):.0f}; same verdicts and reasons: {same}; "
                  f"largest value difference {np.nanmax(np.abs(ea.value - eb.value)):.1e}")
+    every = _study("study-engine.yaml", ["penalty.border_values=every_step"])
+    ed = every.objective(x)
+    identical = np.array_equal(ed.border, eb.border, equal_nan=True) and np.array_equal(ed.value, eb.value, equal_nan=True)
+    rates, ratios = interleaved_rates({"at_border": engine_study.objective, "every_step": every.objective}, x, repeats)
+    rep.add(SECTION, "model calls per infeasible design: margin, border_values at_border | every_step",
+            f"{calls[1]:.1f} | {ed.model_calls[bad].mean():.1f}", target="≤ 5 with the margin",
+            status="met" if ed.model_calls[bad].mean() <= 5 else "not met",
+            note=f"every step asks the value, so B' needs no call of its own; border and value the same to the bit: "
+                 f"{identical}; penalised evaluations/s over the box, batch 200: {_rate(rates['at_border'])} | "
+                 f"{_rate(rates['every_step'])} (every_step at {statistics.median(ratios):.2f}× the rate, median of {repeats})")
     bench_ejector_engine(rep, quick)
 
 

@@ -338,26 +338,33 @@ class RegulaFalsi(Bisection):
         self.side[rows] = np.where(ok, 1, -1)
 
 
-def model_search(model, b: Bracket, strategy: Bisection, max_steps: int) -> None:
-    """Feasibility-only model calls, each row's configuration that failed last probed first, until
-    every bracket is closed or ``max_steps`` calls were spent on it."""
+def model_search(model, b: Bracket, strategy: Bisection, max_steps: int, with_value: bool = False) -> None:
+    """Model calls until every bracket is closed or ``max_steps`` calls were spent on it:
+    feasibility only, each row's configuration that failed last probed first, or, ``with_value``,
+    with the objective (the point clipped to the bounds, as every valued call), so that the last
+    feasible step is B' with its value and needs no call after the search."""
     for _ in range(max_steps):
         rows = b.open()
         if rows.size == 0:
             break
         t = strategy.points(b, rows)
-        res = model.assess(b.points(rows, t), need_value=False, probe=b.probe[rows])
-        verdict = Verdict.of(res, with_value=False)
+        if with_value:
+            res = model.assess(np.clip(b.points(rows, t), model.lower, model.upper))
+        else:
+            res = model.assess(b.points(rows, t), need_value=False, probe=b.probe[rows])
+        verdict = Verdict.of(res, with_value=with_value)
         strategy.observe(b, rows, verdict)
         b.move(rows, t, verdict)
 
 
-def search(model, b: Bracket, cheap: CheapMargin | None, step: type[Bisection], max_steps: int) -> Bracket:
+def search(model, b: Bracket, cheap: CheapMargin | None, step: type[Bisection], max_steps: int,
+           with_value: bool = False) -> Bracket:
     """B' on every ray of ``b``: the box exit, the cheap margin (``cheap``, if the mechanism has
-    one), the model search, then the objective at B'. Returns ``b``, lo being B'."""
+    one), the model search (its steps ``with_value`` or not), then the objective at B' where it
+    is not known yet. Returns ``b``, lo being B'."""
     try_box_exit(model, b)
     if cheap is not None:
         cheap_search(model, b, cheap)
-    model_search(model, b, step(b.lo.size), max_steps)
+    model_search(model, b, step(b.lo.size), max_steps, with_value)
     value_at_border(model, b)
     return b

@@ -132,6 +132,10 @@ class PenaltySpec(_Strict):
     distance: Literal["scaled", "raw"] = Field("scaled", description="d measured in bound ranges (scaled) or parameter units (raw)")
     bisection_tol: float = Field(1e-6, gt=0, description="the bisection along [G, X] stops when its bracket is this short (in the distance measure)")
     max_bisections: int = Field(60, ge=1, le=200, description="cap on the bisection steps")
+    border_values: Literal["at_border", "every_step"] | None = Field(
+        None, description="the border search asks the objective at B' alone, one more model call (null or at_border), "
+        "or at each of its steps (every_step: no call after the last one; pays where the value comes with the "
+        "assembly, as on the engine's mechanisms)")
     strategy: Literal["border", "death", "static", "deb", "banded"] = Field(
         "border", description="what an infeasible design is worth: border (the method), death, static, deb (Deb's rules) or banded (fixed bands by what failed); docs/strategies.md")
     reference_update: Literal["fixed", "best_feasible"] = Field(
@@ -345,7 +349,8 @@ def _check_objectives(spec: StudySpec, mech: type, file: str) -> None:
     if m.objectives is not None:
         p = spec.penalty
         for key, value, wanted in (("strategy", p.strategy, "border"), ("extension", p.extension, "linear"),
-                                   ("reference_update", p.reference_update, "fixed")):
+                                   ("reference_update", p.reference_update, "fixed"),
+                                   ("border_values", p.border_values or "at_border", "at_border")):
             if value != wanted:
                 raise ConfigError(f"a multi-objective study uses {key}: {wanted} (got {value})", file=file,
                                   field=f"penalty.{key}")

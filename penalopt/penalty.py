@@ -57,6 +57,8 @@ class PenaltySettings:
     bisection_tol: float = 1e-6  # stop when the bracket on [G, X] is this short (in the distance metric)
     max_bisections: int = 60
     strategy: Literal["border", "death", "static", "deb", "banded"] = "border"  # strategies.py; border is the method's
+    # the border search's steps ask the objective too (every_step), so that B' needs no call of its own
+    border_values: Literal["at_border", "every_step"] = "at_border"
 
 
 def _unpenalised(designs: np.ndarray, res: MechanismResult) -> EvaluationBatch:
@@ -200,7 +202,8 @@ class PenalisedObjective:
         caps = self.mechanism.capabilities
         rounds = 2 * self.settings.max_bisections
         cheap = PerConfigurationMargin(rounds) if caps.margin_at else CheapMargin(rounds) if caps.margin else None
-        return search(self, b, cheap, RegulaFalsi, self.settings.max_bisections)
+        return search(self, b, cheap, RegulaFalsi, self.settings.max_bisections,
+                      with_value=self.settings.border_values == "every_step")
 
     def safe_margin(self, designs: np.ndarray, at: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Mechanism.margin for a batch (``at``: one configuration per design, where the mechanism

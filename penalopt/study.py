@@ -194,7 +194,8 @@ def build_study(spec: StudySpec, *, file: str = "") -> Study:
     p = spec.penalty
     slope = next(iter(p.slope.values())) if isinstance(p.slope, dict) else p.slope  # {objective: s}
     penalty = PenaltySettings(reference=g, slope=slope, extension=p.extension, bound=p.bound, distance=p.distance,
-                              bisection_tol=p.bisection_tol, max_bisections=p.max_bisections, strategy=p.strategy)
+                              bisection_tol=p.bisection_tol, max_bisections=p.max_bisections, strategy=p.strategy,
+                              border_values=p.border_values or "at_border")
     objective = PenalisedObjective(mechanism, lower, upper, penalty)
     options, termination = split_optimizer(spec, file=file)
     return Study(spec, file, mechanism, objective, lower, upper, x0, resolve_optimizer(spec, file=file), options,
@@ -210,7 +211,8 @@ def _build_multi(spec: StudySpec, file: str, cls: type, settings: AssemblySettin
         names = [q.name for q in cls.parameters_for(cls.validate_options(spec.mechanism.options))]
     lower, upper, g, x0 = _box(spec, names)
     penalty = PenaltySettings(reference=g, slope=0.0, extension=p.extension, bound=p.bound, distance=p.distance,
-                              bisection_tol=p.bisection_tol, max_bisections=p.max_bisections, strategy=p.strategy)
+                              bisection_tol=p.bisection_tol, max_bisections=p.max_bisections, strategy=p.strategy,
+                              border_values=p.border_values or "at_border")
     with _mechanism_errors(file):
         multi = build_multi(cls, list(spec.mechanism.objectives), settings, spec.mechanism.options, lower, upper,
                             penalty, p.slope, spec.hypervolume_reference)

@@ -382,6 +382,20 @@ def test_penalty_bisection_tol_and_max_bisections():
     assert (capped.distance >= fine.distance - 1e-9).all()  # a coarser bracket never overshoots the border
 
 
+def test_penalty_border_values_every_step_saves_the_call_at_b_prime_and_changes_nothing_else():
+    at_border = _ejector().objective(OUTSIDE)
+    every = _ejector(["penalty.border_values=every_step"]).objective(OUTSIDE)
+    # the same steps at the same points: the same border, value and verdicts, to the bit
+    assert np.array_equal(every.border, at_border.border, equal_nan=True)
+    assert np.array_equal(every.value, at_border.value, equal_nan=True)
+    # where the model search moved B' (a step found feasible after the box exit), its last
+    # feasible step had the value: one model call fewer; nowhere more
+    saved = at_border.model_calls - every.model_calls
+    assert set(np.unique(saved)) <= {0, 1} and saved.sum() >= 3
+    with pytest.raises(Exception, match="border_values"):
+        _ejector(["penalty.border_values=sometimes"])
+
+
 def test_assembly_options_iter_max_nr_tol_and_eps():
     x = np.array([[-1.46, 7.04, 9.57], [-2.0, 12.0, 12.0]])  # Table I optimum and G: both assemble
     ok = _ejector().objective(x)
