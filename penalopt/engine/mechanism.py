@@ -37,6 +37,7 @@ import numpy as np
 from ..mechanisms.base import AssemblySettings, Capabilities, Mechanism, MechanismResult, Threshold
 from ..mechanisms.loop import GLOBAL, SCALED, MechanismContractError
 from . import build
+from .threads import forked
 from .tree import sequence_tree, split_subtrees, tree_order
 
 REDUCERS = {"sum": 0, "mean": 1, "min": 2, "max": 3, "integral": 4}
@@ -72,6 +73,9 @@ class EngineMechanism(Mechanism):
     # they save on a few designs of a light mechanism (measured on the slider-crank example, 72
     # configurations: 10 designs took 2.7× longer threaded than serial on a loaded 2-core machine)
     parallel_from: ClassVar[int] = 32
+    # ... or whose designs × configurations reach this (32 designs of the 72-configuration example):
+    # a few designs of a 1 125-pose workspace are already worth the threads
+    parallel_work: ClassVar[int] = 32 * 72
     # a single design (the simplex's trial points, a border search's steps) has its configurations
     # shared among numba's threads, whole subtrees of the root each, where the tree has at least
     # this many (a workspace of parallel-robot poses; a motion is one subtree and never splits)
@@ -191,8 +195,6 @@ class EngineMechanism(Mechanism):
         iterations, conditioning, margin, raw (n, objectives), v (n, K, m), iterations_at (n, K).
         ``probe``: a configuration per design (−1: none) tested first where only feasibility is
         asked, for a mechanism with an ``assembly_margin`` (the others ignore it)."""
-        from ..mechanisms.hunt_kernel import forked
-
         p = np.ascontiguousarray(np.atleast_2d(np.asarray(designs, dtype=float)))
         n = p.shape[0]
         kk, m = self.u.shape[0], int(self.n_dependent)
@@ -204,13 +206,17 @@ class EngineMechanism(Mechanism):
                "iterations_at": np.zeros((n, kk), dtype=np.int64)}
         module = self.kernel()
         child = forked()
-        fn = module.run_serial if n < self.parallel_from or child else module.run_parallel
+        fn = module.run_parallel if self._threaded(n) and not child else module.run_serial
         split, split_len = self._split(1 if child or n > 1 else numba_threads())
         with _LOCK:
             fn(p, self.c, self.u_kernel, self.parent, self.order, self.dscale, self.kernel_settings(need_value),
                self.reducer_codes, len(self.check_codes), len(self.constraint_names), self.path_quantities, probe,
                split, split_len, *out.values())
         return out
+
+    def _threaded(self, n: int) -> bool:
+        """Whether a batch of n designs is shared among numba's threads (parallel_from, parallel_work)."""
+        return n > 1 and (n >= self.parallel_from or n * self.u.shape[0] >= self.parallel_work)
 
     def _split(self, parts: int) -> tuple[np.ndarray, np.ndarray]:
         """One design's configurations shared among ``parts`` threads (tree.split_subtrees), where the
@@ -235,15 +241,13 @@ class EngineMechanism(Mechanism):
         """(margin, configuration): the margin ``evaluate`` reports, from ``assembly_margin`` alone
         (least over the configurations, and where; ``at``: one configuration per design, −1 all),
         without Newton–Raphson: the border search's cheap question (Capabilities.margin)."""
-        from ..mechanisms.hunt_kernel import forked
-
         p = np.ascontiguousarray(np.atleast_2d(np.asarray(designs, dtype=float)))
         n = p.shape[0]
         at = np.full(n, -1, dtype=np.int64) if at is None else np.ascontiguousarray(at, dtype=np.int64).reshape(n)
         margin, where = np.full(n, np.nan), np.full(n, -1, dtype=np.int64)
         module = self.kernel()
         one_each = bool(np.all(at >= 0))  # a configuration each: a fraction of a sweep, not worth the threads
-        fn = module.margins_serial if one_each or n < self.parallel_from or forked() else module.margins_parallel
+        fn = module.margins_parallel if self._threaded(n) and not one_each and not forked() else module.margins_serial
         with _LOCK:
             fn(p, self.c, self.u_kernel, self.kernel_settings(False), len(self.constraint_names), at, margin, where)
         return margin, where
