@@ -126,15 +126,21 @@ class Bracket:
         return ok
 
 
-def ask(model, b: Bracket, rows: np.ndarray, t: np.ndarray, with_value: bool, probe=None) -> np.ndarray:
-    """One model call at t on rows, the bracket moved to its verdict. A point asked with its value
-    is clipped to the bounds (round-off must not put B' a hair outside the box)."""
+def verdict_at(model, b: Bracket, rows: np.ndarray, t: np.ndarray, with_value: bool, probe=None) -> Verdict:
+    """One model call at t on rows. A point asked with its value is clipped to the bounds
+    (round-off must not put B' a hair outside the box); one asked for feasibility alone is not,
+    and its configuration ``probe`` is tested first."""
     pts = b.points(rows, t)
     if with_value:
         res = model.assess(np.clip(pts, model.lower, model.upper))
     else:
         res = model.assess(pts, need_value=False, probe=probe)
-    return b.move(rows, t, Verdict.of(res, with_value))
+    return Verdict.of(res, with_value)
+
+
+def ask(model, b: Bracket, rows: np.ndarray, t: np.ndarray, with_value: bool, probe=None) -> np.ndarray:
+    """One model call at t on rows (verdict_at), the bracket moved to its verdict."""
+    return b.move(rows, t, verdict_at(model, b, rows, t, with_value, probe))
 
 
 def try_box_exit(model, b: Bracket) -> None:
@@ -348,11 +354,7 @@ def model_search(model, b: Bracket, strategy: Bisection, max_steps: int, with_va
         if rows.size == 0:
             break
         t = strategy.points(b, rows)
-        if with_value:
-            res = model.assess(np.clip(b.points(rows, t), model.lower, model.upper))
-        else:
-            res = model.assess(b.points(rows, t), need_value=False, probe=b.probe[rows])
-        verdict = Verdict.of(res, with_value=with_value)
+        verdict = verdict_at(model, b, rows, t, with_value, probe=b.probe[rows])
         strategy.observe(b, rows, verdict)
         b.move(rows, t, verdict)
 

@@ -193,13 +193,18 @@ def build_study(spec: StudySpec, *, file: str = "") -> Study:
     lower, upper, g, x0 = _box(spec, mechanism.parameter_names)
     p = spec.penalty
     slope = next(iter(p.slope.values())) if isinstance(p.slope, dict) else p.slope  # {objective: s}
-    penalty = PenaltySettings(reference=g, slope=slope, extension=p.extension, bound=p.bound, distance=p.distance,
-                              bisection_tol=p.bisection_tol, max_bisections=p.max_bisections, strategy=p.strategy,
-                              border_values=p.border_values or "at_border")
+    penalty = _penalty_settings(p, g, slope)
     objective = PenalisedObjective(mechanism, lower, upper, penalty)
     options, termination = split_optimizer(spec, file=file)
     return Study(spec, file, mechanism, objective, lower, upper, x0, resolve_optimizer(spec, file=file), options,
                  termination)
+
+
+def _penalty_settings(p, g: np.ndarray, slope: float) -> PenaltySettings:
+    """The penalty's settings from the study's ``penalty`` section, G and the slope in force."""
+    return PenaltySettings(reference=g, slope=slope, extension=p.extension, bound=p.bound, distance=p.distance,
+                           bisection_tol=p.bisection_tol, max_bisections=p.max_bisections, strategy=p.strategy,
+                           border_values=p.border_values or "at_border")
 
 
 def _build_multi(spec: StudySpec, file: str, cls: type, settings: AssemblySettings) -> Study:
@@ -210,9 +215,7 @@ def _build_multi(spec: StudySpec, file: str, cls: type, settings: AssemblySettin
     with _mechanism_errors(file):
         names = [q.name for q in cls.parameters_for(cls.validate_options(spec.mechanism.options))]
     lower, upper, g, x0 = _box(spec, names)
-    penalty = PenaltySettings(reference=g, slope=0.0, extension=p.extension, bound=p.bound, distance=p.distance,
-                              bisection_tol=p.bisection_tol, max_bisections=p.max_bisections, strategy=p.strategy,
-                              border_values=p.border_values or "at_border")
+    penalty = _penalty_settings(p, g, 0.0)
     with _mechanism_errors(file):
         multi = build_multi(cls, list(spec.mechanism.objectives), settings, spec.mechanism.options, lower, upper,
                             penalty, p.slope, spec.hypervolume_reference)

@@ -15,8 +15,8 @@ the continuation starts each pose from its parent's crank angles without a tange
 hunt.py's closed form ∏cos²γ_i/ε² − 1 from each leg's reach (``assembly_margin``: no
 Newton–Raphson, so the border search brackets it first and the engine probes the failing pose
 first), and each pose's rotation is computed once (``configuration_data``, u[6:15]). What it
-lacks: the sharing of one design's poses among threads, its fused eigenvalue lanes and its
-Newton steps without libm calls. tests/test_hunt_workspace.py holds the two equal.
+lacks: hunt.py's fused eigenvalue lanes and its Newton steps without libm calls (docs/parallel.md).
+tests/test_hunt_workspace.py holds the two equal.
 """
 
 from __future__ import annotations
@@ -81,15 +81,11 @@ class HuntWorkspace(WorkspaceMechanism):
     @staticmethod
     def assembly_margin(p, u, c):  # hunt.py's closed-form margin: P/ε² − 1, P = ± ∏ cos²γ
         r = u[6:15]
-        li, ls2 = p[1], p[2] * p[2]
+        ls2 = p[2] * p[2]
         prod = 1.0
         closes = True
         for i in range(6):
-            g = c[1 + i * LEG:1 + (i + 1) * LEG]
-            d0, d1, d2 = _reach(p, u, r, g)
-            du = d0 * g[6] + d1 * g[7] + d2 * g[8]
-            dw = d0 * g[9] + d1 * g[10] + d2 * g[11]
-            k = (d0 * d0 + d1 * d1 + d2 * d2 + li * li - ls2) / (2.0 * li)
+            du, dw, k = _crank_plane(p, u, r, c[1 + i * LEG:1 + (i + 1) * LEG])
             rho = math.hypot(du, dw)
             tau2 = (rho - k) * (rho + k) / ls2  # cos²γ of the closed form, < 0 where the leg cannot close
             tau2 = tau2 if math.isfinite(tau2) else -math.inf
@@ -101,11 +97,7 @@ class HuntWorkspace(WorkspaceMechanism):
     def initial_guess(p, u, c, out):  # the knee-out closed form (hunt.py's closed_form)
         r = u[6:15]
         for i in range(6):
-            g = c[1 + i * LEG:1 + (i + 1) * LEG]
-            d0, d1, d2 = _reach(p, u, r, g)
-            du = d0 * g[6] + d1 * g[7] + d2 * g[8]
-            dw = d0 * g[9] + d1 * g[10] + d2 * g[11]
-            k = (d0 * d0 + d1 * d1 + d2 * d2 + p[1] * p[1] - p[2] * p[2]) / (2.0 * p[1])
+            du, dw, k = _crank_plane(p, u, r, c[1 + i * LEG:1 + (i + 1) * LEG])
             ratio = k / math.hypot(du, dw)
             out[i] = math.atan2(dw, du) + math.acos(min(1.0, max(-1.0, ratio)))
 
@@ -206,6 +198,16 @@ def _reach(p, u, r, g):  # pragma: no cover - compiled
     return (u[0] + r[0] * x + r[1] * y + r[2] * z - g[0],
             u[1] + r[3] * x + r[4] * y + r[5] * z - g[1],
             p[0] + u[2] + r[6] * x + r[7] * y + r[8] * z - g[2])
+
+
+@jit
+def _crank_plane(p, u, r, g):  # pragma: no cover - compiled
+    """Leg g's reach in its crank plane: (du, dw) the components of P_i − A_i on û, ŵ and
+    k = (|P_i − A_i|² + LI² − LS²)/(2 LI); the leg closes where |k| ≤ |(du, dw)|."""
+    d0, d1, d2 = _reach(p, u, r, g)
+    du = d0 * g[6] + d1 * g[7] + d2 * g[8]
+    dw = d0 * g[9] + d1 * g[10] + d2 * g[11]
+    return du, dw, (d0 * d0 + d1 * d1 + d2 * d2 + p[1] * p[1] - p[2] * p[2]) / (2.0 * p[1])
 
 
 @jit
