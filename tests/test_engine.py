@@ -16,6 +16,8 @@ import numpy as np
 import pytest
 
 from penalopt.engine import EngineMechanism, grid_points, grid_tree, jit, sequence_tree, tree_order
+from penalopt.engine.linalg import cos_sin
+from penalopt.mechanisms.loop import MechanismContractError
 from penalopt.mechanisms import MECHANISMS, AssemblySettings
 
 REPO = Path(__file__).resolve().parent.parent
@@ -415,4 +417,99 @@ def test_configuration_data_reaches_the_functions_and_not_the_engines_arithmetic
     for key in ("feasible", "code", "where", "iterations", "iterations_at"):
         assert np.array_equal(a[key], b[key]), key
     for key in ("conditioning", "margin", "raw", "v"):
+        assert np.array_equal(a[key], b[key], equal_nan=True), key
+
+
+# -- numbers carried beside v: a mechanism's own step and begin --------------------------------
+class Carried(Engine):
+    """The slider example carrying numbers of its own beside v = (φ, s): (cos φ, sin φ) at v[2:4],
+    turned by its step (the Hunt platform's legs do the same), and (cos θ, sin θ) of the crank
+    angle at v[4:6], written by begin once per configuration."""
+    carried_size = 4
+
+    @staticmethod
+    def initial_guess(p, u, c, out):
+        ph = math.asin(min(1.0, max(-1.0, p[2] / p[1])))
+        out[0], out[1], out[2], out[3] = ph, p[0] + p[1] * math.cos(ph), math.cos(ph), math.sin(ph)
+
+    @staticmethod
+    def step(p, u, v, dv, c):
+        v[0] -= dv[0]
+        v[1] -= dv[1]
+        cs, ss = cos_sin(dv[0])
+        cph, sph = v[2], v[3]
+        v[2], v[3] = cph * cs + sph * ss, sph * cs - cph * ss
+
+    @staticmethod
+    def begin(p, u, v, c):
+        th = u[0] * (math.pi / 180.0)
+        v[4], v[5] = math.cos(th), math.sin(th)
+
+    @staticmethod
+    def residual(p, u, v, c, out):
+        out[0] = p[0] * v[4] + p[1] * v[2] - v[1]
+        out[1] = p[0] * v[5] + p[1] * v[3] - p[2]
+
+    @staticmethod
+    def jac_v(p, u, v, c, out):
+        out[0, 0], out[0, 1] = -p[1] * v[3], -1.0
+        out[1, 0], out[1, 1] = p[1] * v[2], 0.0
+
+    @staticmethod
+    def checks(p, u, v, jv, ju, c, out):
+        out[0] = p[1] * (c[0] - abs(v[3]))
+
+
+def test_numbers_carried_beside_v_follow_the_predictor_and_every_newton_step():
+    """With cos and sin carried instead of computed, the engine takes the same path: the same
+    verdicts, reasons and updates at every angle, and the same roots. The carried (cos φ, sin φ)
+    are turned by the predictor's step too (the slider has one), and (cos θ, sin θ) come from
+    begin at each configuration: without either, the residual reads another angle's numbers."""
+    s = AssemblySettings()
+    plain, carried = Engine("stroke", s), Carried("stroke", s)
+    x = random_designs(300, seed=5)
+    a, b = plain.run(x), carried.run(x)
+    assert a["feasible"].any() and not a["feasible"].all()
+    for key in ("feasible", "code", "where", "iterations_at"):
+        assert np.array_equal(a[key], b[key]), key
+    assert np.array_equal(np.isnan(a["v"]), np.isnan(b["v"]))
+    # Where the design is feasible, the carried version's v is a root of the slider's residual computed
+    # here in numpy with libm's cos and sin: within the Newton–Raphson tolerance (1e-10 mm) plus
+    # the few ulps by which the carried cos and sin drift from libm's over a turn. (The roots
+    # themselves may differ by more near the rod's turning points, where J_v is nearly singular
+    # and |h| ≤ 1e-10 leaves φ free by ~1e-7: there the two paths round differently.)
+    ok = a["feasible"]  # every configuration converged (a failed check may hide a later failure to close)
+    assert ok.sum() > 50
+    th = np.radians(carried.u[:, 0])[None, :]
+    phi, pos = b["v"][ok][..., 0], b["v"][ok][..., 1]
+    r, l, e = (x[ok][:, j:j + 1] for j in range(3))
+    h = np.stack([r * np.cos(th) + l * np.cos(phi) - pos, r * np.sin(th) + l * np.sin(phi) - e])
+    assert np.abs(h).max() <= 1e-9
+    # the stroke, max s − min s, is read where the rod is far from its turning points
+    np.testing.assert_allclose(b["raw"][ok], a["raw"][ok], rtol=1e-9, atol=0)
+
+
+@pytest.mark.parametrize("attrs, says", [
+    ({"carried_size": 2}, "to write them"),
+    ({"carried_size": 2, "step": staticmethod(Carried.step), "jac_v": None}, "central differences"),
+    ({"step": staticmethod(Carried.step)}, "need carried_size"),
+])
+def test_carried_numbers_without_their_writer_or_their_jacobian_are_refused(attrs, says):
+    bad = type("Bad", (Engine,), attrs)
+    with pytest.raises(MechanismContractError, match=says):
+        bad("stroke", AssemblySettings())
+
+
+def test_a_declared_diagonal_jacobian_gives_the_bits_of_the_one_found_diagonal():
+    """diagonal_jv skips looking at J_v's other entries; the division is the same, so a robot
+    whose J_v is diagonal (3-RPR: J_v = −I) gives the same outputs to the bit either way."""
+    rpr3 = MECHANISMS.resolve("rpr3")
+    found = rpr3("gdi", AssemblySettings())
+    declared = rpr3("gdi", AssemblySettings())
+    declared.diagonal_jv = True
+    assert declared.kernel_settings(True)[-4] == 1.0 and found.kernel_settings(True)[-4] == 0.0
+    x = np.array([[200.0, 80.0, 10.0], [200.0, 80.0, 60.0], [150.0, 150.0, 0.0], [300.0, 30.0, 40.0]])
+    a, b = found.run(x), declared.run(x)
+    assert a["feasible"].any()
+    for key in a:
         assert np.array_equal(a[key], b[key], equal_nan=True), key

@@ -3,8 +3,8 @@
 numba's disk cache keys a compiled function to the file that defines it, and treats the
 globals it calls as constants of the compilation. The kernel (kernel.py) calls the
 mechanism's functions through the globals ``user_*``; so each mechanism gets its own copy of
-kernel.py, named after a digest of what the compilation depends on (the template and
-linalg.py, the source files of the mechanism's functions, which optional functions it gives), loaded with those
+kernel.py, named after a digest of what the compilation depends on (the template,
+linalg.py and this file, whose options compile the functions; the source files of the mechanism's functions, which optional functions it gives), loaded with those
 globals bound. A second process (a new run, a spawned worker) finds the same file and numba
 loads the kernel from its cache instead of compiling it; a changed plug-in file has another
 digest (as does the same file at another path, another module, whose name numba's cached
@@ -30,10 +30,10 @@ from numba.core.registry import CPUDispatcher
 from .linalg import JIT as JIT_OPTIONS
 
 TEMPLATE = Path(__file__).with_name("kernel.py")
-SHARED = Path(__file__).with_name("linalg.py")  # compiled into every kernel: part of its digest
+SHARED = tuple(Path(__file__).with_name(n) for n in ("linalg.py", "borrow.py"))  # compiled into every kernel: its digest
 REQUIRED = ("initial_guess", "residual", "quantities", "values")
 OPTIONAL = ("jac_v", "jac_u", "residual_scale", "checks", "constraints", "kinematic_jacobian", "prepare",
-            "jacobians", "conditioning_measure", "assembly_margin")
+            "jacobians", "conditioning_measure", "assembly_margin", "step", "begin")
 _BUILT: dict[str, ModuleType] = {}
 _LOCK = threading.Lock()
 
@@ -57,7 +57,7 @@ def compiled(fn):
         if fn.targetoptions.get("fastmath"):
             raise ValueError(f"{fn.__name__} is compiled with fastmath, which the engine refuses")
         return fn
-    return jit(fn, cache=False)
+    return jit(fn, cache=False, inline="always")
 
 
 def cache_dir() -> Path | None:
@@ -103,7 +103,7 @@ def compile_mechanism(functions: dict[str, object]) -> ModuleType:
     if missing:
         raise TypeError(f"an engine mechanism must define {', '.join(missing)}")
     fns = {name: (compiled(functions[name]) if functions.get(name) is not None else None) for name in REQUIRED + OPTIONAL}
-    parts = [hashlib.sha256(TEMPLATE.read_bytes() + SHARED.read_bytes()).hexdigest()]
+    parts = [hashlib.sha256(b"".join(f.read_bytes() for f in (TEMPLATE, *SHARED, Path(__file__)))).hexdigest()]
     cacheable = True
     for name in REQUIRED + OPTIONAL:
         if fns[name] is None:

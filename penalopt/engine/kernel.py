@@ -20,7 +20,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from penalopt.engine.linalg import JIT, PARTITIONED, conditioning, inverse_condition, sign, solve
+from penalopt.engine.borrow import borrowed
+from penalopt.engine.linalg import JIT, PARTITIONED, conditioning, inverse_condition_in, sign, solve
 
 # the engine's option slots in the settings array S (float64, built by EngineMechanism)
 S_ITER_MAX, S_TOL, S_MODE, S_EPS, S_NEED_VALUE = 0, 1, 2, 3, 4
@@ -35,6 +36,8 @@ S_INDEX, S_REGION, S_THRESHOLD, S_SLOT_GDI, S_SLOT_WORST, S_SLOT_FRACTION = 5, 6
 S_L_PARAM, S_L_POWER, S_IK_EPS, S_WEIGHTS = 11, 12, 13, 14
 S_PREPARED = -1  # the last slot: the length of prepare's numbers (0: none)
 S_INPUTS = -2  # the number k of input coordinates; a row of U holds them, then configuration_data's numbers
+S_CARRIED = -3  # how many numbers the mechanism carries beside v (its own step keeps them in step with v)
+S_DIAGONAL = -4  # 1: J_v is diagonal by construction (each equation its own unknown), its other entries unread
 # failure codes per design; a check j fails with CHECK + j
 OK, NON_FINITE, CONSTRAINT, NR, CONDITIONING, DEXTERITY, CHECK = 0, 1, 2, 3, 4, 5, 6
 # reducers of the per-configuration quantities (INTEGRAL: trapezoidal rule along the tree's edges)
@@ -131,17 +134,48 @@ TOGETHER = user_jacobians is not None  # noqa: F821
 # all configurations, and a feasibility-only sweep may stop at its first failure and probe first
 OWN_MARGIN = user_assembly_margin is not None  # noqa: F821
 assembly_margin = user_assembly_margin if OWN_MARGIN else _no_assembly_margin  # noqa: F821
+# the mechanism's own update v ← v − dv, which keeps the numbers it carries at v[m:] (cos and sin
+# of its angles, say) in step with v[:m]; without it, v[:m] −= dv and nothing is carried
+OWN_STEP = user_step is not None  # noqa: F821
+# the mechanism's numbers of a configuration that do not change with v, into its carried numbers
+# once before Newton–Raphson there (a leg's reach at a pose, say)
+OWN_BEGIN = user_begin is not None  # noqa: F821
 
 
 @njit(**JIT)
-def newton(p, u, v, c, scale, iter_max, tol, h, jv, step, w, r, jv_at, ju_at):  # pragma: no cover - compiled
+def _nothing_at(p, u, v, c):  # pragma: no cover - compiled
+    pass
+
+
+@njit(inline="always", **JIT)
+def _subtract(p, u, v, dv, c):  # pragma: no cover - compiled
+    for q in range(dv.size):
+        v[q] -= dv[q]
+
+
+begin = user_begin if OWN_BEGIN else _nothing_at  # noqa: F821
+take_step = user_step if OWN_STEP else _subtract  # noqa: F821
+
+
+@njit(inline="always", **JIT)
+def is_diagonal(a):  # pragma: no cover - compiled
+    for i in range(a.shape[0]):
+        for q in range(a.shape[1]):
+            if i != q and a[i, q] != 0.0:
+                return False
+    return True
+
+
+@njit(inline="always", **JIT)
+def newton(p, u, v, c, scale, iter_max, tol, h, jv, step, w, r, jv_at, ju_at, diagonal):  # pragma: no cover - compiled
     """Newton–Raphson in place on v (eq. 11) on the scaled residual: (converged, updates).
 
     Converged: max |h / scale| ≤ tol after fewer than iter_max updates (iter < iter_M). A step
     that cannot be taken (J_v singular or not finite) stops it there, not converged. With
     ``jacobians`` (TOGETHER), h, J_v and J_u come from one call, and jv_at, ju_at hold them at
-    the returned v."""
-    m = v.size
+    the returned v. v holds the m coordinates, then the numbers the mechanism carries with them
+    (``take_step`` moves both). A diagonal J_v (declared, or found so) is divided out."""
+    m = h.size
     it = 0
     while True:
         if TOGETHER:
@@ -161,16 +195,25 @@ def newton(p, u, v, c, scale, iter_max, tol, h, jv, step, w, r, jv_at, ju_at):  
         if it >= iter_max:
             return False, it
         if TOGETHER:
-            jv[:, :] = jv_at
+            src = jv_at
         else:
             jac_v(p, u, v, c, jv)
-        for a in range(m):
-            for b in range(m):
-                jv[a, b] /= scale[a]
-        if not solve(jv, h, step, w, r):
-            return False, it
-        for q in range(m):
-            v[q] -= step[q]
+            src = jv
+        if diagonal or is_diagonal(src):  # each equation its own unknown (a parallel robot's legs)
+            for q in range(m):
+                d = src[q, q] / scale[q]
+                if d == 0.0 or not math.isfinite(d):
+                    return False, it
+                step[q] = h[q] / d
+                if not math.isfinite(step[q]):
+                    return False, it
+        else:
+            for a in range(m):
+                for b in range(m):
+                    jv[a, b] = src[a, b] / scale[a]
+            if not solve(jv, h, step, w, r):
+                return False, it
+        take_step(p, u, v, step, c)
         it += 1
 
 
@@ -218,6 +261,7 @@ def design_constraints(p, C, n_constraints):  # pragma: no cover - compiled
 def least_assembly_margin(p, U, C):  # pragma: no cover - compiled
     """(least, configuration) of the mechanism's assembly_margin over every configuration (NaN
     ones skipped; NaN and −1 where none is a number)."""
+    p, U, C = borrowed(p), borrowed(U), borrowed(C)  # held by the caller: no counting per configuration
     best, at = np.inf, -1
     for i in range(U.shape[0]):
         x = assembly_margin(p, U[i], C)
@@ -227,15 +271,25 @@ def least_assembly_margin(p, U, C):  # pragma: no cover - compiled
 
 
 @njit(**JIT)
-def work_arrays(m, k, n_checks, n_q):  # pragma: no cover - compiled
-    """One thread's scratch for closing configurations: v, h, J_v, J_u, the scaled J_v, a step, the
-    elimination's two work arrays, a column, the checks, the quantities and J."""
-    return (np.empty(m), np.empty(m), np.empty((m, m)), np.empty((m, k)), np.empty((m, m)), np.empty(m),
+def work_arrays(m, k, n_checks, n_q, n_carried):  # pragma: no cover - compiled
+    """One thread's scratch for closing configurations: v (with the carried numbers), h, J_v, J_u,
+    the scaled J_v, a step, the elimination's two work arrays, a column, the checks, the
+    quantities, J and 1/κ's four work arrays."""
+    nc, nr = min(m, k), max(m, k)
+    return (np.empty(m + n_carried), np.empty(m), np.empty((m, m)), np.empty((m, k)), np.empty((m, m)), np.empty(m),
             np.empty((m, m)), np.empty(m), np.empty(m), np.empty(max(n_checks, 1)), np.empty(max(n_q, 1)),
-            np.zeros((m, k)))
+            np.zeros((m, k)), np.empty((nc, nr)), np.empty((nc, nc)), np.empty(nc), np.empty(nc))
 
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
+def borrowed_work(wk):  # pragma: no cover - compiled
+    """work_arrays' tuple as borrowed views (engine/borrow.py)."""
+    return (borrowed(wk[0]), borrowed(wk[1]), borrowed(wk[2]), borrowed(wk[3]), borrowed(wk[4]), borrowed(wk[5]),
+            borrowed(wk[6]), borrowed(wk[7]), borrowed(wk[8]), borrowed(wk[9]), borrowed(wk[10]), borrowed(wk[11]),
+            borrowed(wk[12]), borrowed(wk[13]), borrowed(wk[14]), borrowed(wk[15]))
+
+
+@njit(inline="always", **JIT)
 def solve_configuration(i, is_root, p, C, U, parent, dscale, S, k, scale, weights, root_sign, index, need_q,
                         n_checks, wk, v_all, b_all, ok_at, it_at, meas_at, ik_at, chk_at, q_at,
                         dead):  # pragma: no cover - compiled
@@ -244,8 +298,8 @@ def solve_configuration(i, is_root, p, C, U, parent, dscale, S, k, scale, weight
     (eq. 8), Newton–Raphson (eq. 11; ok_at 1 converged, 2 not), the conditioning measure, B_vu for
     the children, 1/κ of J, the checks' margins, the quantities. A configuration below one outside
     a candidate region, or failing there, is marked dead. Returns (a test fails at i, det J_v)."""
-    v, h, jv, ju, jvs, step, w, r, col, chk, q, kin = wk
-    m = v.size
+    v, h, jv, ju, jvs, step, w, r, col, chk, q, kin, ka, kg, kd, ke = wk
+    m = h.size
     candidate = S[S_REGION] != 0.0
     if not is_root and dead[parent[i]]:
         dead[i] = True
@@ -255,13 +309,28 @@ def solve_configuration(i, is_root, p, C, U, parent, dscale, S, k, scale, weight
         initial_guess(p, u, C, v)
     else:  # predictor, eq. (8), from the parent's solution
         a = parent[i]
-        for s in range(m):
-            dv = 0.0
-            for t in range(k):
-                dv += b_all[a, s, t] * (u[t] - U[a, t])
-            v[s] = v_all[a, s] + (dv if math.isfinite(dv) else 0.0)
-    ok, it = newton(p, u, v, C, scale, int(S[S_ITER_MAX]), S[S_TOL], h, jvs, step, w, r, jv, ju)
-    for s in range(m):
+        if OWN_STEP:  # the parent's v and carried numbers, moved by the mechanism's own step
+            for s in range(v.size):
+                v[s] = v_all[a, s]
+            moved = False
+            for s in range(m):
+                dv = 0.0
+                for t in range(k):
+                    dv += b_all[a, s, t] * (u[t] - U[a, t])
+                step[s] = -(dv if math.isfinite(dv) else 0.0)
+                moved = moved or step[s] != 0.0
+            if moved:
+                take_step(p, u, v, step, C)
+        else:
+            for s in range(m):
+                dv = 0.0
+                for t in range(k):
+                    dv += b_all[a, s, t] * (u[t] - U[a, t])
+                v[s] = v_all[a, s] + (dv if math.isfinite(dv) else 0.0)
+    if OWN_BEGIN:
+        begin(p, u, v, C)
+    ok, it = newton(p, u, v, C, scale, int(S[S_ITER_MAX]), S[S_TOL], h, jvs, step, w, r, jv, ju, S[S_DIAGONAL] != 0.0)
+    for s in range(v.size):
         v_all[i, s] = v[s]
     it_at[i] = it
     if not ok:
@@ -297,7 +366,7 @@ def solve_configuration(i, is_root, p, C, U, parent, dscale, S, k, scale, weight
             kinematic_jacobian(p, u, v, jv, ju, C, kin)
         else:
             kin[:, :] = b_all[i]
-        ik = inverse_condition(kin, weights)
+        ik = inverse_condition_in(kin, weights, ka, kg, kd, ke)
         ik_at[i] = ik
         fails = fails or not ik >= S[S_IK_EPS]
     if n_checks > 0:
@@ -320,7 +389,15 @@ def solve_list(seq, lo, hi, stop_early, p, C, U, parent, dscale, S, k, scale, we
                n_checks, wk, v_all, b_all, ok_at, it_at, meas_at, ik_at, chk_at, q_at,
                dead):  # pragma: no cover - compiled
     """solve_configuration for seq[lo:hi] in that order, each after its parent; stops where
-    Newton–Raphson fails (outside a candidate region) or, with stop_early, at any failing test."""
+    Newton–Raphson fails (outside a candidate region) or, with stop_early, at any failing test.
+    Every array is used through a borrowed view (engine/borrow.py): the caller holds them, and
+    each configuration would otherwise count references to some forty of them, atomically."""
+    seq, p, C, U, parent, dscale, S, scale, weights = (borrowed(seq), borrowed(p), borrowed(C), borrowed(U),
+                                                       borrowed(parent), borrowed(dscale), borrowed(S),
+                                                       borrowed(scale), borrowed(weights))
+    v_all, b_all, ok_at, it_at, meas_at = borrowed(v_all), borrowed(b_all), borrowed(ok_at), borrowed(it_at), borrowed(meas_at)
+    ik_at, chk_at, q_at, dead = borrowed(ik_at), borrowed(chk_at), borrowed(q_at), borrowed(dead)
+    wk = borrowed_work(wk)
     candidate = S[S_REGION] != 0.0
     for pos in range(lo, hi):
         i = seq[pos]
@@ -338,9 +415,10 @@ def solve_parts(split, split_len, stop_early, p, C, U, parent, dscale, S, k, sca
     """solve_list for one design with its configurations shared among numba's threads: row t of
     split is a thread's whole subtrees of the root's children, in tree order (tree.split_subtrees),
     so each configuration's parent is solved before it, in the same thread or as the root."""
-    m = v_all.shape[1]
+    m = b_all.shape[1]
+    n_carried = v_all.shape[1] - m
     for t in prange(split.shape[0]):
-        wk = work_arrays(m, k, n_checks, n_q)
+        wk = work_arrays(m, k, n_checks, n_q, n_carried)
         solve_list(split[t], 0, split_len[t], stop_early, p, C, U, parent, dscale, S, k, scale, weights, root_sign,
                    index, need_q, n_checks, wk, v_all, b_all, ok_at, it_at, meas_at, ik_at, chk_at, q_at, dead)
 
@@ -391,7 +469,8 @@ def design(d, P, C0, U, parent, order, dscale, S, reducers, n_checks, n_constrai
     # per configuration: its solution, B_vu, Newton–Raphson's outcome (0 not solved, 1 converged,
     # 2 not) and updates, the conditioning measure, 1/κ, the checks' margins, the quantities, and
     # whether it is outside a candidate region (failed, or below one that failed)
-    v_all = np.empty((kk, m))
+    n_carried = int(S[S_CARRIED])
+    v_all = np.empty((kk, m + n_carried))
     b_all = np.zeros((kk, m, k))
     ok_at = np.zeros(kk, dtype=np.int8)
     it_at = np.zeros(kk, dtype=np.int64)
@@ -402,7 +481,7 @@ def design(d, P, C0, U, parent, order, dscale, S, reducers, n_checks, n_constrai
     dead = np.zeros(kk, dtype=np.bool_)
     run_at = np.zeros((kk if need_q else 1, max(n_q, 1)))  # running integrals from the root
     acc = np.empty(max(n_q, 1))
-    wk = work_arrays(m, k, n_checks, n_q)
+    wk = work_arrays(m, k, n_checks, n_q, n_carried)
     root = order[0]
     stop_early = OWN_MARGIN and not need_value and not candidate
     pr = probe[d]

@@ -13,6 +13,20 @@ PARTITIONED, SCALED, GLOBAL = 0, 1, 2  # the conditioning tests, as the settings
 JIT = dict(cache=True, nogil=True, error_model="numpy")  # the engine's numba options; never fastmath: NaN must stay NaN
 
 
+@njit(inline="always", **JIT)
+def cos_sin(a):  # pragma: no cover - compiled
+    """(cos a, sin a); by their Taylor series for the small steps of a continued Newton–Raphson
+    (|a| < 0.03: the first omitted terms, a¹⁰/10! and a¹¹/11!, are below 1e-22), else libm. A
+    mechanism that carries (cos φ, sin φ) beside an angle turns them by a step with it, with no
+    libm call once the continuation is under way."""
+    if abs(a) < 0.03:
+        a2 = a * a
+        c = 1.0 - a2 * (0.5 - a2 * (1.0 / 24.0 - a2 * (1.0 / 720.0 - a2 * (1.0 / 40320.0))))
+        s = a * (1.0 - a2 * (1.0 / 6.0 - a2 * (1.0 / 120.0 - a2 * (1.0 / 5040.0 - a2 * (1.0 / 362880.0)))))
+        return c, s
+    return math.cos(a), math.sin(a)
+
+
 @njit(**JIT)
 def solve(a, b, x, w, r):  # pragma: no cover - compiled
     """x = a⁻¹ b by Gaussian elimination with partial pivoting (w, r: work arrays); False where a
@@ -155,6 +169,14 @@ GRAM_FLOOR = 0.05
 
 @njit(**JIT)
 def inverse_condition(j, weights):  # pragma: no cover - compiled
+    """inverse_condition_in with its own work arrays."""
+    m, k = j.shape
+    nc, nr = min(m, k), max(m, k)
+    return inverse_condition_in(j, weights, np.empty((nc, nr)), np.empty((nc, nc)), np.empty(nc), np.empty(nc))
+
+
+@njit(**JIT)
+def inverse_condition_in(j, weights, a, gram, d, e):  # pragma: no cover - compiled
     """1/κ₂ of j·diag(weights) (σ_min/σ_max over min(m, k) singular values, in [0, 1]); 0 where
     it is not finite (a singular or non-finite j): the dexterity of a kinematic Jacobian.
 
@@ -162,11 +184,12 @@ def inverse_condition(j, weights):  # pragma: no cover - compiled
     a tenth of the Jacobi sweeps' cost on 6 × 6), sqrt(λ_min/λ_max), where that is at least
     GRAM_FLOOR; below it, where squaring κ would cost digits, by one-sided Jacobi (Hestenes):
     plane rotations make the columns (or, for a wide matrix, the rows) mutually orthogonal, and
-    the singular values are then their norms, with high relative accuracy in σ_min."""
+    the singular values are then their norms, with high relative accuracy in σ_min. Work arrays
+    (overwritten): a (min(m, k), max(m, k)), the vectors to orthogonalise, one per row; gram
+    (min, min); d and e (min,)."""
     m, k = j.shape
     wide = m < k
     nc, nr = (m, k) if wide else (k, m)
-    a = np.empty((nc, nr))  # the vectors to orthogonalise, one per row
     for r in range(m):
         for t in range(k):
             x = j[r, t] * weights[t]
@@ -176,7 +199,6 @@ def inverse_condition(j, weights):  # pragma: no cover - compiled
                 a[r, t] = x
             else:
                 a[t, r] = x
-    gram = np.empty((nc, nc))
     for p in range(nc):
         for q in range(p, nc):
             x = 0.0
@@ -184,7 +206,7 @@ def inverse_condition(j, weights):  # pragma: no cover - compiled
                 x += a[p, r] * a[q, r]
             gram[p, q] = x
             gram[q, p] = x
-    lo, hi = sym_extremes(gram, np.empty(nc), np.empty(nc))
+    lo, hi = sym_extremes(gram, d, e)
     if hi > 0 and lo > 0 and math.isfinite(hi):
         ratio = math.sqrt(lo / hi)
         if ratio >= GRAM_FLOOR and ratio <= 1.0:
@@ -286,8 +308,18 @@ def tridiagonalise(z, d, e):  # pragma: no cover - compiled
     under- and overflow of h) only where its sum of squares is outside [1e-150, 1e150]; divisions
     by that scale and by h are multiplications by their reciprocals (one division each per row)."""
     n = d.size
-    for i in range(n - 1, 0, -1):
-        householder_row(z, e, i)
+    if n == 6:  # the sizes of the robots' Jacobians, each step with i a constant: unrolled, the same operations
+        householder_row(z, e, 5)
+        householder_row(z, e, 4)
+        householder_row(z, e, 3)
+        householder_row(z, e, 2)
+        householder_row(z, e, 1)
+    elif n == 3:
+        householder_row(z, e, 2)
+        householder_row(z, e, 1)
+    else:
+        for i in range(n - 1, 0, -1):
+            householder_row(z, e, i)
     for i in range(n):
         d[i] = z[i, i]
     for i in range(1, n):

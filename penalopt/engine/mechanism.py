@@ -19,10 +19,15 @@ function (static method)                           out            what it is
 ``prepare(p, c, out)`` (optional)                  (prepared_size,) per-design numbers, appended to c
 ``jacobians(p, u, v, c, h, jv, ju)`` (optional)    (m,) (m, m)    h, J_v and J_u from one call (shared terms)
 ``assembly_margin(p, u, c)`` (optional)            returns float  a closed-form margin of configuration u
+``step(p, u, v, dv, c)`` (with ``carried_size``)   v (m + carried) v ← v − dv, and the numbers carried at v[m:]
+``begin(p, u, v, c)`` (optional, with carried)     v[m:]          numbers of configuration u, before its Newton steps
 =================================================  =============  ==========================================
 
 p is the design (d,), u a configuration (k,), v the dependent coordinates (m,), c the
-mechanism's constants (``constants()``: its options as numbers), all contiguous float64.
+mechanism's constants (``constants()``: its options as numbers), all contiguous float64. A
+mechanism with ``carried_size`` > 0 keeps that many numbers of its own beside v (cos and sin of
+its angles, updated by rotation instead of libm calls at every Newton step): every function gets
+v as (m + carried,), ``initial_guess`` fills all of it and ``step`` moves all of it.
 penalopt compiles them with numba into one kernel per mechanism, parallel over designs.
 """
 
@@ -91,6 +96,19 @@ class EngineMechanism(Mechanism):
     # it passes every test, its sign the verdict wherever Newton–Raphson converges). Giving it
     # declares the capabilities probe, margin and margin_at (docs/engine.md, "A closed-form margin")
     assembly_margin = None
+    # numbers the mechanism carries beside v (v[m:]): of the solution, kept in step with v by its
+    # own ``step`` (p, u, v, dv, c), and of the configuration, written by ``begin``. The engine
+    # copies them from a parent configuration to its children and never reads them; central
+    # differences cannot move them, so J_v must be given
+    carried_size: ClassVar[int] = 0
+    # J_v is diagonal by construction (each equation has its own unknown: a parallel robot's legs
+    # in inverse kinematics): Newton–Raphson divides by its diagonal without looking at the rest
+    diagonal_jv: ClassVar[bool] = False
+    step = None
+    # (p, u, v, c): called once per configuration before its Newton steps, after v came from the
+    # initial guess or the parent; writes numbers of configuration u that do not change with v
+    # (a leg's reach at a pose) into the carried numbers, for the functions of its steps to read
+    begin = None
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -112,6 +130,15 @@ class EngineMechanism(Mechanism):
         missing = [f for f in build.REQUIRED if getattr(type(self), f) is None]
         if missing:
             raise MechanismContractError(f"{type(self).__name__} does not define {', '.join(missing)}()")
+        cls = type(self)
+        if cls.carried_size and ((cls.step is None and cls.begin is None)
+                                 or (cls.jac_v is None and cls.jacobians is None)):
+            raise MechanismContractError(f"{cls.__name__}.carried_size = {cls.carried_size} needs step() or begin() "
+                                         "to write them, and jac_v() or jacobians() (central differences would "
+                                         "not move the carried numbers)")
+        if (cls.step is not None or cls.begin is not None) and not cls.carried_size:
+            raise MechanismContractError(f"{cls.__name__}: step() and begin() need carried_size, "
+                                         "the numbers they write")
         u = np.asarray(self.inputs(), dtype=float)
         u = u[:, None] if u.ndim == 1 else u
         if u.ndim != 2 or u.shape[0] < 1:
@@ -235,7 +262,8 @@ class EngineMechanism(Mechanism):
         s = self.settings
         return np.concatenate([[s.iter_max, s.nr_tol, MODES[s.conditioning], self.eps_in_force(), float(need_value)],
                                self.index_settings(),
-                               [self.u.shape[1], self.prepared_size if type(self).prepare is not None else 0]])
+                               [float(bool(self.diagonal_jv)), int(type(self).carried_size), self.u.shape[1],
+                                self.prepared_size if type(self).prepare is not None else 0]])
 
     def _closed_form_margin(self, designs: np.ndarray, at: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(margin, configuration): the margin ``evaluate`` reports, from ``assembly_margin`` alone
