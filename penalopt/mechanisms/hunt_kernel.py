@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit, prange
 
 from ..engine import threads
-from ..engine.linalg import householder_row, tridiagonal_extremes
+from ..engine.linalg import cos_sin, householder_row, tridiagonal_extremes
 
 LAYER = threads.LAYER  # chosen when engine.threads is imported, before any kernel is launched
 forked = threads.forked
@@ -103,18 +103,6 @@ def _geometry(dz, theta, side, ax, ux, wx, pv, pj):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _cos_sin(a):
-    """(cos a, sin a); by their Taylor series for the small steps of a continued Newton–Raphson
-    (|a| < 0.03: the first omitted terms, a¹⁰/10! and a¹¹/11!, are below 1e-22), else libm."""
-    if abs(a) < 0.03:
-        a2 = a * a
-        c = 1.0 - a2 * (0.5 - a2 * (1.0 / 24.0 - a2 * (1.0 / 720.0 - a2 * (1.0 / 40320.0))))
-        s = a * (1.0 - a2 * (1.0 / 6.0 - a2 * (1.0 / 120.0 - a2 * (1.0 / 5040.0 - a2 * (1.0 / 362880.0)))))
-        return c, s
-    return math.cos(a), math.sin(a)
-
-
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _cos2_transmission(kk, rho, ls2):
     """cos²γ of a leg at its closed-form root, (ρ² − k²)/LS²; negative (−∞ if not finite) where it cannot close."""
     tau2 = (rho - kk) * (rho + kk) / ls2
@@ -175,7 +163,7 @@ def _close_legs_in_lockstep(leg, count, state, li, ls2, iter_max, tol):
             if not math.isfinite(step):
                 state[i] = _FAILED
                 continue
-            cs, ss = _cos_sin(step)
+            cs, ss = cos_sin(step)
             leg[i, 4], leg[i, 5] = cx * cs + sx * ss, sx * cs - cx * ss
             count[i] = it + 1.0
             busy = True

@@ -14,9 +14,11 @@ the continuation starts each pose from its parent's crank angles without a tange
 ∏|cos γ_i| ≥ ε (``conditioning_measure``), and there is no dexterity test. The margin is
 hunt.py's closed form ∏cos²γ_i/ε² − 1 from each leg's reach (``assembly_margin``: no
 Newton–Raphson, so the border search brackets it first and the engine probes the failing pose
-first), and each pose's rotation is computed once (``configuration_data``, u[6:15]). What it
-lacks: hunt.py's fused eigenvalue lanes and its Newton steps without libm calls (docs/parallel.md).
-tests/test_hunt_workspace.py holds the two equal.
+first), and each pose's rotation is computed once (``configuration_data``, u[6:15]). Its Newton
+steps are hunt_kernel.py's: each leg's reach in its crank plane written once per pose (``begin``)
+and each crank angle's cosine and sine carried beside it and turned by the step (``step``), so a
+step makes no libm call. What it lacks: hunt.py's eigenvalue lanes (1/κ of eight poses at once;
+docs/parallel.md). tests/test_hunt_workspace.py holds the two equal.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ import numpy as np
 from pydantic import Field
 
 from ..engine.build import jit
+from ..engine.linalg import cos_sin
 from ..engine.workspace import Grid, WorkspaceMechanism, WorkspaceOptions
 from .base import Capabilities
 from .hunt import HuntPlatform
@@ -80,69 +83,84 @@ class HuntWorkspace(WorkspaceMechanism):
 
     @staticmethod
     def assembly_margin(p, u, c):  # hunt.py's closed-form margin: P/ε² − 1, P = ± ∏ cos²γ
-        r = u[6:15]
         ls2 = p[2] * p[2]
         prod = 1.0
         closes = True
         for i in range(6):
-            du, dw, k = _crank_plane(p, u, r, c[1 + i * LEG:1 + (i + 1) * LEG])
-            rho = math.hypot(du, dw)
+            du, dw, k = _crank_plane(p, u, c, 1 + i * LEG)
+            rho = _norm2(du, dw)
             tau2 = (rho - k) * (rho + k) / ls2  # cos²γ of the closed form, < 0 where the leg cannot close
             tau2 = tau2 if math.isfinite(tau2) else -math.inf
             closes = closes and tau2 >= 0.0
             prod *= abs(tau2)
         return (prod if closes else -prod) / (c[0] * c[0]) - 1.0
 
-    @staticmethod
-    def initial_guess(p, u, c, out):  # the knee-out closed form (hunt.py's closed_form)
-        r = u[6:15]
-        for i in range(6):
-            du, dw, k = _crank_plane(p, u, r, c[1 + i * LEG:1 + (i + 1) * LEG])
-            ratio = k / math.hypot(du, dw)
-            out[i] = math.atan2(dw, du) + math.acos(min(1.0, max(-1.0, ratio)))
+    # carried beside the six crank angles: each one's (cos φ_i, sin φ_i) at v[6 + 2i], v[7 + 2i],
+    # turned with φ_i at each step, so that a Newton step costs no libm call (as hunt_kernel.py's
+    # legs); and each leg's reach in its crank plane at the pose, (k_i, du_i, dw_i) at v[18 + 3i …],
+    # written once per pose by begin(), so that a step is h_i = 2 LI (k_i − du_i cos φ_i − dw_i sin φ_i)/LS²
+    carried_size = 30
+    diagonal_jv = True  # leg i's equation has crank angle i alone
 
     @staticmethod
-    def residual(p, u, v, c, out):
-        r = u[6:15]
+    def initial_guess(p, u, c, out):  # the knee-out closed form (hunt.py's closed_form)
         for i in range(6):
-            out[i] = _leg_terms(p, u, v, c, r, i)[9]
+            du, dw, k = _crank_plane(p, u, c, 1 + i * LEG)
+            ratio = k / math.hypot(du, dw)
+            phi = math.atan2(dw, du) + math.acos(min(1.0, max(-1.0, ratio)))
+            out[i], out[6 + 2 * i], out[7 + 2 * i] = phi, math.cos(phi), math.sin(phi)
+
+    @staticmethod
+    def step(p, u, v, dv, c):  # φ ← φ − dφ, and (cos φ, sin φ) turned by −dφ
+        for i in range(6):
+            v[i] -= dv[i]
+            cs, ss = cos_sin(dv[i])
+            cph, sph = v[6 + 2 * i], v[7 + 2 * i]
+            v[6 + 2 * i], v[7 + 2 * i] = cph * cs + sph * ss, sph * cs - cph * ss
+
+    @staticmethod
+    def begin(p, u, v, c):  # each leg's reach in its crank plane at pose u: (k, du, dw)
+        for i in range(6):
+            du, dw, k = _crank_plane(p, u, c, 1 + i * LEG)
+            v[18 + 3 * i], v[19 + 3 * i], v[20 + 3 * i] = k, du, dw
+
+    # h_i = (|P_i − C_i|² − LS²)/LS² with |P_i − C_i|² = |d|² + LI² − 2 LI (du cos φ + dw sin φ)
+    # (û, ŵ orthonormal, |C_i − A_i| = LI): the 3-D residual from the crank-plane reach
+    @staticmethod
+    def residual(p, u, v, c, out):
+        for i in range(6):
+            out[i] = _leg_h(p, v, i)[0]
 
     @staticmethod
     def jac_v(p, u, v, c, out):
-        r = u[6:15]
-        out[:, :] = 0.0
+        _zero(out)
         for i in range(6):
-            out[i, i] = _leg_terms(p, u, v, c, r, i)[10]
+            out[i, i] = _leg_h(p, v, i)[1]
 
     @staticmethod
     def jac_u(p, u, v, c, out):  # no predictor: each pose starts from its parent's angles, as hunt.py
-        out[:, :] = 0.0
+        _zero(out)
 
     @staticmethod
     def jacobians(p, u, v, c, h, jv, ju):  # h and J_v from one pass over the legs (the engine's Newton steps)
-        r = u[6:15]
-        jv[:, :] = 0.0
-        ju[:, :] = 0.0
+        _zero(jv)
+        _zero(ju)
         for i in range(6):
-            t = _leg_terms(p, u, v, c, r, i)
-            h[i] = t[9]
-            jv[i, i] = t[10]
+            h[i], jv[i, i] = _leg_h(p, v, i)
 
     @staticmethod
     def conditioning_measure(p, u, v, jv, ju, c):  # hunt.py's normalised det: ∏ |cos γ_i| over the legs
-        r = u[6:15]
         prod = 1.0
         for i in range(6):
-            s0, s1, s2, e0, e1, e2, _r0, _r1, _r2, _h, _dh, tr = _leg_terms(p, u, v, c, r, i)
+            s0, s1, s2, e0, e1, e2, _r0, _r1, _r2, _h, _dh, tr = _leg_terms(p, u, v, c, i)
             cos = abs(tr) / (math.sqrt(s0 * s0 + s1 * s1 + s2 * s2) * math.sqrt(e0 * e0 + e1 * e1 + e2 * e2))
             prod *= cos if math.isfinite(cos) else 0.0
         return prod
 
     @staticmethod
     def kinematic_jacobian(p, u, v, jv, ju, c, out):  # A_inv per unit of u (the angular columns per degree)
-        r = u[6:15]
         for i in range(6):
-            s0, s1, s2, _e0, _e1, _e2, r0, r1, r2, _h, _dh, tr = _leg_terms(p, u, v, c, r, i)
+            s0, s1, s2, _e0, _e1, _e2, r0, r1, r2, _h, _dh, tr = _leg_terms(p, u, v, c, i)
             out[i, 0] = s0 / tr
             out[i, 1] = s1 / tr
             out[i, 2] = s2 / tr
@@ -191,40 +209,65 @@ def _rotation(u):  # pragma: no cover - compiled
             -sp, cp * sr, cp * cr)
 
 
-@jit
-def _reach(p, u, r, g):  # pragma: no cover - compiled
-    """P_i − A_i: the platform joint of leg g at pose u (about (0, 0, zc)) from its crank pivot."""
-    x, y, z = g[12], g[13], g[14]
-    return (u[0] + r[0] * x + r[1] * y + r[2] * z - g[0],
-            u[1] + r[3] * x + r[4] * y + r[5] * z - g[1],
-            p[0] + u[2] + r[6] * x + r[7] * y + r[8] * z - g[2])
+@jit(inline="always")
+def _zero(a):  # pragma: no cover - compiled
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            a[i, j] = 0.0
 
 
-@jit
-def _crank_plane(p, u, r, g):  # pragma: no cover - compiled
-    """Leg g's reach in its crank plane: (du, dw) the components of P_i − A_i on û, ŵ and
+@jit(inline="always")
+def _norm2(x, y):  # pragma: no cover - compiled
+    """|(x, y)|: sqrt(x² + y²), and libm's hypot only where that over- or underflows (as hunt_kernel.py)."""
+    r = math.sqrt(x * x + y * y)
+    return r if math.isfinite(r) and r > 0.0 else math.hypot(x, y)
+
+
+@jit(inline="always")
+def _reach(p, u, c, o):  # pragma: no cover - compiled
+    """P_i − A_i: the platform joint of the leg whose geometry starts at c[o] (see _leg) at pose u
+    (about (0, 0, zc); its rotation at u[6:15]) from its crank pivot. (Offsets, not slices: a
+    slice costs numba two atomic reference counts, shared between threads.)"""
+    x, y, z = c[o + 12], c[o + 13], c[o + 14]
+    return (u[0] + u[6] * x + u[7] * y + u[8] * z - c[o],
+            u[1] + u[9] * x + u[10] * y + u[11] * z - c[o + 1],
+            p[0] + u[2] + u[12] * x + u[13] * y + u[14] * z - c[o + 2])
+
+
+@jit(inline="always")
+def _crank_plane(p, u, c, o):  # pragma: no cover - compiled
+    """That leg's reach in its crank plane: (du, dw) the components of P_i − A_i on û, ŵ and
     k = (|P_i − A_i|² + LI² − LS²)/(2 LI); the leg closes where |k| ≤ |(du, dw)|."""
-    d0, d1, d2 = _reach(p, u, r, g)
-    du = d0 * g[6] + d1 * g[7] + d2 * g[8]
-    dw = d0 * g[9] + d1 * g[10] + d2 * g[11]
+    d0, d1, d2 = _reach(p, u, c, o)
+    du = d0 * c[o + 6] + d1 * c[o + 7] + d2 * c[o + 8]
+    dw = d0 * c[o + 9] + d1 * c[o + 10] + d2 * c[o + 11]
     return du, dw, (d0 * d0 + d1 * d1 + d2 * d2 + p[1] * p[1] - p[2] * p[2]) / (2.0 * p[1])
 
 
-@jit
-def _leg_terms(p, u, v, c, r, i):  # pragma: no cover - compiled
-    """Leg i at pose u (rotation r) and crank angle v[i]: s = P − C (0–2), e×c (3–5), r = R p_i
-    (6–8), h (9), ∂h/∂φ (10), s·(e×c) (11)."""
-    g = c[1 + i * LEG:1 + (i + 1) * LEG]
+@jit(inline="always")
+def _leg_h(p, v, i):  # pragma: no cover - compiled
+    """(h_i, ∂h_i/∂φ_i) from leg i's crank-plane reach (begin) and its carried cos φ_i, sin φ_i."""
+    f = 2.0 * p[1] / (p[2] * p[2])
+    cph, sph = v[6 + 2 * i], v[7 + 2 * i]
+    k, du, dw = v[18 + 3 * i], v[19 + 3 * i], v[20 + 3 * i]
+    return f * (k - (du * cph + dw * sph)), f * (du * sph - dw * cph)
+
+
+@jit(inline="always")
+def _leg_terms(p, u, v, c, i):  # pragma: no cover - compiled
+    """Leg i at pose u and crank angle v[i] (its cos and sin carried at v[6 + 2i], v[7 + 2i]):
+    s = P − C (0–2), e×c (3–5), r = R p_i (6–8), h (9), ∂h/∂φ (10), s·(e×c) (11)."""
+    o = 1 + i * LEG
     li, ls2 = p[1], p[2] * p[2]
-    d0, d1, d2 = _reach(p, u, r, g)
-    cph, sph = math.cos(v[i]), math.sin(v[i])
-    c0 = li * (cph * g[6] + sph * g[9])
-    c1 = li * (cph * g[7] + sph * g[10])
-    c2 = li * (cph * g[8] + sph * g[11])
+    d0, d1, d2 = _reach(p, u, c, o)
+    cph, sph = v[6 + 2 * i], v[7 + 2 * i]
+    c0 = li * (cph * c[o + 6] + sph * c[o + 9])
+    c1 = li * (cph * c[o + 7] + sph * c[o + 10])
+    c2 = li * (cph * c[o + 8] + sph * c[o + 11])
     s0, s1, s2 = d0 - c0, d1 - c1, d2 - c2
-    ec0 = g[4] * c2 - g[5] * c1
-    ec1 = g[5] * c0 - g[3] * c2
-    ec2 = g[3] * c1 - g[4] * c0
+    ec0 = c[o + 4] * c2 - c[o + 5] * c1
+    ec1 = c[o + 5] * c0 - c[o + 3] * c2
+    ec2 = c[o + 3] * c1 - c[o + 4] * c0
     tr = s0 * ec0 + s1 * ec1 + s2 * ec2
-    return (s0, s1, s2, ec0, ec1, ec2, d0 + g[0] - u[0], d1 + g[1] - u[1], d2 + g[2] - p[0] - u[2],
+    return (s0, s1, s2, ec0, ec1, ec2, d0 + c[o] - u[0], d1 + c[o + 1] - u[1], d2 + c[o + 2] - p[0] - u[2],
             (s0 * s0 + s1 * s1 + s2 * s2 - ls2) / ls2, -2.0 * tr / ls2, tr)
