@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit, prange
 
 from penalopt.engine.borrow import borrowed
-from penalopt.engine.linalg import JIT, PARTITIONED, conditioning, inverse_condition_in, sign, solve
+from penalopt.engine.linalg import JIT, PARTITIONED, conditioning, inverse_condition_in, is_diagonal, sign, solve
 
 # the engine's option slots in the settings array S (float64, built by EngineMechanism)
 S_ITER_MAX, S_TOL, S_MODE, S_EPS, S_NEED_VALUE = 0, 1, 2, 3, 4
@@ -155,15 +155,6 @@ def _subtract(p, u, v, dv, c):  # pragma: no cover - compiled
 
 begin = user_begin if OWN_BEGIN else _nothing_at  # noqa: F821
 take_step = user_step if OWN_STEP else _subtract  # noqa: F821
-
-
-@njit(inline="always", **JIT)
-def is_diagonal(a):  # pragma: no cover - compiled
-    for i in range(a.shape[0]):
-        for q in range(a.shape[1]):
-            if i != q and a[i, q] != 0.0:
-                return False
-    return True
 
 
 @njit(inline="always", **JIT)
@@ -309,24 +300,22 @@ def solve_configuration(i, is_root, p, C, U, parent, dscale, S, k, scale, weight
         initial_guess(p, u, C, v)
     else:  # predictor, eq. (8), from the parent's solution
         a = parent[i]
-        if OWN_STEP:  # the parent's v and carried numbers, moved by the mechanism's own step
+        if OWN_STEP:  # the parent's v and carried numbers, moved below by the mechanism's own step
             for s in range(v.size):
                 v[s] = v_all[a, s]
-            moved = False
-            for s in range(m):
-                dv = 0.0
-                for t in range(k):
-                    dv += b_all[a, s, t] * (u[t] - U[a, t])
-                step[s] = -(dv if math.isfinite(dv) else 0.0)
-                moved = moved or step[s] != 0.0
-            if moved:
-                take_step(p, u, v, step, C)
-        else:
-            for s in range(m):
-                dv = 0.0
-                for t in range(k):
-                    dv += b_all[a, s, t] * (u[t] - U[a, t])
-                v[s] = v_all[a, s] + (dv if math.isfinite(dv) else 0.0)
+        moved = False
+        for s in range(m):
+            dv = 0.0
+            for t in range(k):
+                dv += b_all[a, s, t] * (u[t] - U[a, t])
+            dv = dv if math.isfinite(dv) else 0.0
+            if OWN_STEP:
+                step[s] = -dv
+                moved = moved or dv != 0.0
+            else:
+                v[s] = v_all[a, s] + dv
+        if OWN_STEP and moved:
+            take_step(p, u, v, step, C)
     if OWN_BEGIN:
         begin(p, u, v, C)
     ok, it = newton(p, u, v, C, scale, int(S[S_ITER_MAX]), S[S_TOL], h, jvs, step, w, r, jv, ju, S[S_DIAGONAL] != 0.0)

@@ -27,6 +27,16 @@ def cos_sin(a):  # pragma: no cover - compiled
     return math.cos(a), math.sin(a)
 
 
+@njit(inline="always", **JIT)
+def is_diagonal(a):  # pragma: no cover - compiled
+    """Whether every entry of a off its diagonal is 0 (NaN is not)."""
+    for i in range(a.shape[0]):
+        for q in range(a.shape[1]):
+            if i != q and a[i, q] != 0.0:
+                return False
+    return True
+
+
 @njit(**JIT)
 def solve(a, b, x, w, r):  # pragma: no cover - compiled
     """x = a⁻¹ b by Gaussian elimination with partial pivoting (w, r: work arrays); False where a
@@ -34,15 +44,7 @@ def solve(a, b, x, w, r):  # pragma: no cover - compiled
     parallel robot its own equation) is divided out directly: the elimination would do the
     same arithmetic on zeros, so the result is the same to the bit."""
     m = b.size
-    diagonal = True
-    for i in range(m):
-        for q in range(m):
-            if i != q and a[i, q] != 0.0:
-                diagonal = False
-                break
-        if not diagonal:
-            break
-    if diagonal:
+    if is_diagonal(a):
         for i in range(m):
             if a[i, i] == 0.0 or not math.isfinite(a[i, i]):
                 return False

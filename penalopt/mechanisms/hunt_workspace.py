@@ -152,7 +152,7 @@ class HuntWorkspace(WorkspaceMechanism):
     def conditioning_measure(p, u, v, jv, ju, c):  # hunt.py's normalised det: ∏ |cos γ_i| over the legs
         prod = 1.0
         for i in range(6):
-            s0, s1, s2, e0, e1, e2, _r0, _r1, _r2, _h, _dh, tr = _leg_terms(p, u, v, c, i)
+            s0, s1, s2, e0, e1, e2, _r0, _r1, _r2, tr = _leg_terms(p, u, v, c, i)
             cos = abs(tr) / (math.sqrt(s0 * s0 + s1 * s1 + s2 * s2) * math.sqrt(e0 * e0 + e1 * e1 + e2 * e2))
             prod *= cos if math.isfinite(cos) else 0.0
         return prod
@@ -160,7 +160,7 @@ class HuntWorkspace(WorkspaceMechanism):
     @staticmethod
     def kinematic_jacobian(p, u, v, jv, ju, c, out):  # A_inv per unit of u (the angular columns per degree)
         for i in range(6):
-            s0, s1, s2, _e0, _e1, _e2, r0, r1, r2, _h, _dh, tr = _leg_terms(p, u, v, c, i)
+            s0, s1, s2, _e0, _e1, _e2, r0, r1, r2, tr = _leg_terms(p, u, v, c, i)
             out[i, 0] = s0 / tr
             out[i, 1] = s1 / tr
             out[i, 2] = s2 / tr
@@ -256,9 +256,9 @@ def _leg_h(p, v, i):  # pragma: no cover - compiled
 @jit(inline="always")
 def _leg_terms(p, u, v, c, i):  # pragma: no cover - compiled
     """Leg i at pose u and crank angle v[i] (its cos and sin carried at v[6 + 2i], v[7 + 2i]):
-    s = P − C (0–2), e×c (3–5), r = R p_i (6–8), h (9), ∂h/∂φ (10), s·(e×c) (11)."""
+    s = P − C (0–2), e×c (3–5), r = R p_i (6–8), s·(e×c) (9): the conditioning's and J's terms."""
     o = 1 + i * LEG
-    li, ls2 = p[1], p[2] * p[2]
+    li = p[1]
     d0, d1, d2 = _reach(p, u, c, o)
     cph, sph = v[6 + 2 * i], v[7 + 2 * i]
     c0 = li * (cph * c[o + 6] + sph * c[o + 9])
@@ -269,5 +269,4 @@ def _leg_terms(p, u, v, c, i):  # pragma: no cover - compiled
     ec1 = c[o + 5] * c0 - c[o + 3] * c2
     ec2 = c[o + 3] * c1 - c[o + 4] * c0
     tr = s0 * ec0 + s1 * ec1 + s2 * ec2
-    return (s0, s1, s2, ec0, ec1, ec2, d0 + c[o] - u[0], d1 + c[o + 1] - u[1], d2 + c[o + 2] - p[0] - u[2],
-            (s0 * s0 + s1 * s1 + s2 * s2 - ls2) / ls2, -2.0 * tr / ls2, tr)
+    return s0, s1, s2, ec0, ec1, ec2, d0 + c[o] - u[0], d1 + c[o + 1] - u[1], d2 + c[o + 2] - p[0] - u[2], tr
