@@ -2,7 +2,8 @@
 
 Two implementations of one model: hunt.py's numba kernel (poses ring by ring, its own
 eigenvalue lanes for κ) and the engine's generic continuation with the protocol's dexterity
-machinery (SVD of J with the angular columns weighted by LC). They must agree on every verdict,
+machinery (1/κ₂ of J, its angular columns weighted by LC, from J's Gram matrix, eight poses
+side by side, or one-sided Jacobi where ill-conditioned). They must agree on every verdict,
 on the failing pose, on the margin where the loops close and on the GDI.
 """
 

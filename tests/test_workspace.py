@@ -180,6 +180,71 @@ def test_the_compiled_inverse_condition_equals_lapacks_svd(shape):
     assert compiled(bad, np.ones(shape[1])) == 0.0
 
 
+@pytest.fixture(scope="module")
+def lanes_against_scalar():
+    """A compiled loop giving each matrix's 1/κ₂ alone (inverse_condition_in) and through the lanes
+    (lane_put, flushed when full and after counts[k] matrices in turn, partial flushes included)."""
+    from numba import njit
+
+    from penalopt.engine.linalg import inverse_condition, lane_arrays, lane_flush, lane_put
+
+    @njit(cache=False)
+    def both(J, w, counts):
+        n, m, k = J.shape
+        nc, nr = min(m, k), max(m, k)
+        alone, together = np.empty(n), np.full(n, -1.0)
+        a, gram, d, e = np.empty((nc, nr)), np.empty((nc, nc)), np.empty(nc), np.empty(nc)
+        lanes = lane_arrays(nc, nr)
+        put = 0
+        c = 0
+        for i in range(n):
+            alone[i] = inverse_condition(J[i], w)
+            lane_put(lanes, i, J[i], w, together, a, gram, d, e)
+            put += 1
+            if put == counts[c % counts.size]:
+                lane_flush(lanes, together, a, gram, d, e)
+                put, c = 0, c + 1
+        lane_flush(lanes, together, a, gram, d, e)
+        return alone, together
+
+    return both
+
+
+@pytest.mark.parametrize("shape", [(6, 6), (3, 3), (6, 3), (2, 5), (4, 4)])
+def test_jacobians_in_lanes_give_each_its_own_inverse_condition_bit_for_bit(lanes_against_scalar, shape):
+    """The lanes run inverse_condition_in's operations in its order, matrix by matrix: the same
+    1/κ₂ to the bit on matrices of every kind (the unrolled 6 × 6 and 3 × 3 reductions and the
+    generic one; tall and wide), those below the Gram floor finished by Jacobi, those whose
+    reduction would scale a row (tiny or huge entries) recomputed alone, non-finite ones 0, and
+    whatever the number of matrices in a flush. Planted once: a lane's Gram sum in another order
+    (r descending) — the equality fails."""
+    rng = np.random.default_rng(sum(shape))
+    n = 400
+    J = rng.standard_normal((n, *shape)) * 50.0
+    w = rng.uniform(0.5, 2.0, shape[1])
+    J[40:80] *= 1e-80  # h below 1e-150: the scaled-row branch
+    J[80:120] *= 1e80  # and above 1e150
+    J[120:130, 0, 1] = np.nan  # not a number: 1/κ = 0
+    J[130:140, -1, 0] = np.inf
+    J[140:150] = J[140:141]  # equal matrices side by side
+    nc = min(shape)
+    for i in range(150, 160):  # nearly singular (σ from 1 to 1e-9): below the Gram floor, Jacobi
+        u, _ = np.linalg.qr(rng.standard_normal((shape[0], shape[0])))
+        v, _ = np.linalg.qr(rng.standard_normal((shape[1], shape[1])))
+        J[i] = u[:, :nc] @ np.diag(np.logspace(0, -9, nc)) @ v[:nc] / w
+    J[160:170, :, 0] = 0.0  # a zero column
+    for i in range(170, 180):  # orthogonal: κ = 1 (λ_min a rounding above λ_max, clipped to 1)
+        q, _ = np.linalg.qr(rng.standard_normal((max(shape), max(shape))))
+        J[i] = q[:shape[0], :shape[1]] / w
+    counts = np.array([8, 3, 1, 8, 5, 8, 7, 2])
+    alone, together = lanes_against_scalar(np.ascontiguousarray(J), w, counts)
+    assert np.all(together >= 0.0)  # every matrix was flushed
+    assert np.array_equal(alone, together)  # bit for bit, NaN-free (0 where not finite)
+    assert np.all(alone[120:140] == 0.0)
+    assert alone[150:160].max() < 1e-6 and alone[150:160].min() > 0.0  # Jacobi's small σ_min, kept
+    assert 0.0 < alone[40:120].min()  # the scaled rows still have a condition number
+
+
 def _outputs_one_by_one(mech, designs, **kw):
     rows = [mech.run(d[None], **kw) for d in designs]
     return {key: np.concatenate([r[key] for r in rows]) for key in rows[0]}

@@ -21,7 +21,8 @@ import numpy as np
 from numba import njit, prange
 
 from penalopt.engine.borrow import borrowed
-from penalopt.engine.linalg import JIT, PARTITIONED, conditioning, inverse_condition_in, is_diagonal, sign, solve
+from penalopt.engine.linalg import (JIT, PARTITIONED, conditioning, inverse_condition_in, is_diagonal, lane_arrays,
+                                    lane_flush, lane_put, sign, solve)
 
 # the engine's option slots in the settings array S (float64, built by EngineMechanism)
 S_ITER_MAX, S_TOL, S_MODE, S_EPS, S_NEED_VALUE = 0, 1, 2, 3, 4
@@ -265,11 +266,11 @@ def least_assembly_margin(p, U, C):  # pragma: no cover - compiled
 def work_arrays(m, k, n_checks, n_q, n_carried):  # pragma: no cover - compiled
     """One thread's scratch for closing configurations: v (with the carried numbers), h, J_v, J_u,
     the scaled J_v, a step, the elimination's two work arrays, a column, the checks, the
-    quantities, J and 1/κ's four work arrays."""
+    quantities, J, 1/κ's four work arrays and its lanes (linalg.lane_arrays)."""
     nc, nr = min(m, k), max(m, k)
     return (np.empty(m + n_carried), np.empty(m), np.empty((m, m)), np.empty((m, k)), np.empty((m, m)), np.empty(m),
             np.empty((m, m)), np.empty(m), np.empty(m), np.empty(max(n_checks, 1)), np.empty(max(n_q, 1)),
-            np.zeros((m, k)), np.empty((nc, nr)), np.empty((nc, nc)), np.empty(nc), np.empty(nc))
+            np.zeros((m, k)), np.empty((nc, nr)), np.empty((nc, nc)), np.empty(nc), np.empty(nc), lane_arrays(nc, nr))
 
 
 @njit(inline="always", **JIT)
@@ -277,7 +278,19 @@ def borrowed_work(wk):  # pragma: no cover - compiled
     """work_arrays' tuple as borrowed views (engine/borrow.py)."""
     return (borrowed(wk[0]), borrowed(wk[1]), borrowed(wk[2]), borrowed(wk[3]), borrowed(wk[4]), borrowed(wk[5]),
             borrowed(wk[6]), borrowed(wk[7]), borrowed(wk[8]), borrowed(wk[9]), borrowed(wk[10]), borrowed(wk[11]),
-            borrowed(wk[12]), borrowed(wk[13]), borrowed(wk[14]), borrowed(wk[15]))
+            borrowed(wk[12]), borrowed(wk[13]), borrowed(wk[14]), borrowed(wk[15]), borrowed_lanes(wk[16]))
+
+
+@njit(inline="always", **JIT)
+def borrowed_lanes(lanes):  # pragma: no cover - compiled
+    return (borrowed(lanes[0]), borrowed(lanes[1]), borrowed(lanes[2]), borrowed(lanes[3]), borrowed(lanes[4]),
+            borrowed(lanes[5]))
+
+
+@njit(inline="always", **JIT)
+def flush_lanes(wk, ik_at):  # pragma: no cover - compiled
+    """The 1/κ of the configurations still in this thread's lanes, into ik_at."""
+    lane_flush(wk[16], ik_at, wk[12], wk[13], wk[14], wk[15])
 
 
 @njit(inline="always", **JIT)
@@ -288,8 +301,10 @@ def solve_configuration(i, is_root, p, C, U, parent, dscale, S, k, scale, weight
     per-configuration arrays: the initial guess at the root, else the predictor from its parent
     (eq. 8), Newton–Raphson (eq. 11; ok_at 1 converged, 2 not), the conditioning measure, B_vu for
     the children, 1/κ of J, the checks' margins, the quantities. A configuration below one outside
-    a candidate region, or failing there, is marked dead. Returns (a test fails at i, det J_v)."""
-    v, h, jv, ju, jvs, step, w, r, col, chk, q, kin, ka, kg, kd, ke = wk
+    a candidate region, or failing there, is marked dead. Returns (a test fails at i, det J_v).
+    Where no dexterity test reads it (ε of 1/κ ≤ 0), 1/κ waits in the thread's lanes
+    (linalg.LANES) and reaches ik_at when they are flushed (flush_lanes)."""
+    v, h, jv, ju, jvs, step, w, r, col, chk, q, kin, ka, kg, kd, ke, lanes = wk
     m = h.size
     candidate = S[S_REGION] != 0.0
     if not is_root and dead[parent[i]]:
@@ -355,9 +370,12 @@ def solve_configuration(i, is_root, p, C, U, parent, dscale, S, k, scale, weight
             kinematic_jacobian(p, u, v, jv, ju, C, kin)
         else:
             kin[:, :] = b_all[i]
-        ik = inverse_condition_in(kin, weights, ka, kg, kd, ke)
-        ik_at[i] = ik
-        fails = fails or not ik >= S[S_IK_EPS]
+        if S[S_IK_EPS] > 0.0:  # the dexterity test: 1/κ now
+            ik = inverse_condition_in(kin, weights, ka, kg, kd, ke)
+            ik_at[i] = ik
+            fails = fails or not ik >= S[S_IK_EPS]
+        else:  # nothing reads it before the reduction: with LANES − 1 others (1/κ ≥ 0 passes ε ≤ 0)
+            lane_put(lanes, i, kin, weights, ik_at, ka, kg, kd, ke)
     if n_checks > 0:
         checks(p, u, v, jv, ju, C, chk)
         for j in range(n_checks):
@@ -380,7 +398,8 @@ def solve_list(seq, lo, hi, stop_early, p, C, U, parent, dscale, S, k, scale, we
     """solve_configuration for seq[lo:hi] in that order, each after its parent; stops where
     Newton–Raphson fails (outside a candidate region) or, with stop_early, at any failing test.
     Every array is used through a borrowed view (engine/borrow.py): the caller holds them, and
-    each configuration would otherwise count references to some forty of them, atomically."""
+    each configuration would otherwise count references to some forty of them, atomically.
+    Leaves no 1/κ in the lanes."""
     seq, p, C, U, parent, dscale, S, scale, weights = (borrowed(seq), borrowed(p), borrowed(C), borrowed(U),
                                                        borrowed(parent), borrowed(dscale), borrowed(S),
                                                        borrowed(scale), borrowed(weights))
@@ -394,7 +413,8 @@ def solve_list(seq, lo, hi, stop_early, p, C, U, parent, dscale, S, k, scale, we
                                        need_q, n_checks, wk, v_all, b_all, ok_at, it_at, meas_at, ik_at, chk_at,
                                        q_at, dead)
         if (ok_at[i] == 2 and not candidate) or (stop_early and fails):
-            return
+            break
+    flush_lanes(wk, ik_at)
 
 
 @njit(parallel=True, **JIT)
@@ -505,6 +525,7 @@ def design(d, P, C0, U, parent, order, dscale, S, reducers, n_checks, n_constrai
                 solve_list(seq, 1, seq.size, stop_early, p, C, U, parent, dscale, S, k, scale, weights, root_sign,
                            index, need_q, n_checks, wk, v_all, b_all, ok_at, it_at, meas_at, ik_at, chk_at, q_at,
                            dead)
+        flush_lanes(wk, ik_at)  # the root's 1/κ, and any left when the list stopped early or failed at the root
         # the configurations' tests and quantities, read in tree order
         for j in range(n_q):
             acc[j] = np.inf if reducers[j] == MIN else (-np.inf if reducers[j] == MAX else 0.0)

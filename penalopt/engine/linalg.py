@@ -188,19 +188,37 @@ def inverse_condition_in(j, weights, a, gram, d, e):  # pragma: no cover - compi
     plane rotations make the columns (or, for a wide matrix, the rows) mutually orthogonal, and
     the singular values are then their norms, with high relative accuracy in σ_min. Work arrays
     (overwritten): a (min(m, k), max(m, k)), the vectors to orthogonalise, one per row; gram
-    (min, min); d and e (min,)."""
+    (min, min); d and e (min,). Lanes (below) give the same numbers for several matrices at once."""
+    if not weighted_rows(j, weights, a):
+        return 0.0
+    gram_of(a, gram)
+    lo, hi = sym_extremes(gram, d, e)
+    ratio = gram_ratio(lo, hi)
+    return ratio if ratio >= 0.0 else jacobi_ratio(a)
+
+
+@njit(inline="always", **JIT)
+def weighted_rows(j, weights, a):  # pragma: no cover - compiled
+    """a ← the vectors of inverse_condition_in: the rows of j·diag(weights) where j is wide, its
+    columns otherwise; False (a unfinished) at the first entry that is not finite."""
     m, k = j.shape
     wide = m < k
-    nc, nr = (m, k) if wide else (k, m)
     for r in range(m):
         for t in range(k):
             x = j[r, t] * weights[t]
             if not math.isfinite(x):
-                return 0.0
+                return False
             if wide:
                 a[r, t] = x
             else:
                 a[t, r] = x
+    return True
+
+
+@njit(inline="always", **JIT)
+def gram_of(a, gram):  # pragma: no cover - compiled
+    """gram ← a aᵀ (each entry a sum over the rows' entries in order)."""
+    nc, nr = a.shape
     for p in range(nc):
         for q in range(p, nc):
             x = 0.0
@@ -208,13 +226,25 @@ def inverse_condition_in(j, weights, a, gram, d, e):  # pragma: no cover - compi
                 x += a[p, r] * a[q, r]
             gram[p, q] = x
             gram[q, p] = x
-    lo, hi = sym_extremes(gram, d, e)
+
+
+@njit(inline="always", **JIT)
+def gram_ratio(lo, hi):  # pragma: no cover - compiled
+    """sqrt(λ_min/λ_max) of the Gram matrix where it is at least GRAM_FLOOR (1 where λ_min is a
+    rounding above λ_max); −1 where the singular values must come from Jacobi instead."""
     if hi > 0 and lo > 0 and math.isfinite(hi):
         ratio = math.sqrt(lo / hi)
         if ratio >= GRAM_FLOOR and ratio <= 1.0:
             return ratio
         if ratio > 1.0:  # equal eigenvalues, λ_min a rounding above λ_max
             return 1.0
+    return -1.0
+
+
+@njit(**JIT)
+def jacobi_ratio(a):  # pragma: no cover - compiled
+    """σ_min/σ_max of the rows of a (overwritten) by one-sided Jacobi; 0 where not finite."""
+    nc, nr = a.shape
     for _ in range(60):
         rotated = False
         for p in range(nc - 1):
@@ -245,6 +275,159 @@ def inverse_condition_in(j, weights, a, gram, d, e):  # pragma: no cover - compi
         lo, hi = min(lo, norm), max(hi, norm)
     ratio = math.sqrt(lo / hi) if hi > 0 else 0.0
     return ratio if math.isfinite(ratio) else 0.0
+
+
+# -- 1/κ₂ of several configurations at once ----------------------------------------------------
+# A configuration's 1/κ₂ depends on it alone, while its closure waits for its parent's. So where
+# nothing needs a configuration's 1/κ₂ before its children are solved (no dexterity test), the
+# weighted Jacobians of LANES configurations are gathered and their Gram matrices and Householder
+# reductions computed together, each step a loop over the lanes innermost: inverse_condition_in's
+# operations in its order for each lane (bit for bit its result), but LANES independent chains of
+# square roots, divisions and dot products side by side, which the CPU overlaps, where one matrix
+# alone is one chain, each operation waiting for the last. Each tridiagonal form is then finished
+# alone (its Laguerre steps vary in number). A lane whose reduction would scale a row against
+# under- or overflow is recomputed alone by the scalar routine.
+LANES = 8
+
+
+@njit(**JIT)
+def lane_arrays(nc, nr):  # pragma: no cover - compiled
+    """The lanes of one thread: the gathered vectors (nc, nr, LANES), the Gram matrices and their
+    reduction (nc, nc, LANES), its off-diagonal (nc, LANES), the reduction's scalars and marks
+    (6, LANES), each lane's configuration and the number of lanes filled."""
+    n = LANES
+    return (np.empty((nc, nr, n)), np.empty((nc, nc, n)), np.empty((nc, n)), np.empty((6, n)),
+            np.zeros(n, dtype=np.int64), np.zeros(1, dtype=np.int64))
+
+
+@njit(inline="always", **JIT)
+def lane_put(lanes, i, j, weights, out, a, gram, d, e):  # pragma: no cover - compiled
+    """Gather configuration i's j·diag(weights) into the next lane (out[i] = 0 at once where an
+    entry is not finite), and flush the lanes into out where they are full."""
+    A, Q, N = lanes[0], lanes[4], lanes[5]
+    if not weighted_rows(j, weights, a):
+        out[i] = 0.0
+        return
+    nl = N[0]
+    nc, nr = a.shape
+    for p in range(nc):
+        for r in range(nr):
+            A[p, r, nl] = a[p, r]
+    Q[nl] = i
+    N[0] = nl + 1
+    if nl + 1 == LANES:
+        lane_flush(lanes, out, a, gram, d, e)
+
+
+@njit(inline="always", **JIT)
+def lane_householder_row(z, e, w, i):  # pragma: no cover - compiled
+    """householder_row for every lane (w[0]: h, w[1]: 1/h, w[2]: f, w[3]: hh, w[4]: g, w[5]:
+    marks); a lane whose h would be scaled is marked (w[5] = 1), its numbers are not used."""
+    n = LANES
+    l = i - 1
+    if l > 0:
+        for ln in range(n):
+            w[0, ln] = 0.0
+        for k in range(i):
+            for ln in range(n):
+                w[0, ln] += z[i, k, ln] * z[i, k, ln]
+        for ln in range(n):
+            h = w[0, ln]
+            if not (h > 1e-150 and h < 1e150):
+                w[5, ln] = 1.0
+            f = z[i, l, ln]
+            g = -math.sqrt(h) if f >= 0.0 else math.sqrt(h)
+            e[i, ln] = g
+            h -= f * g
+            z[i, l, ln] = f - g
+            w[1, ln] = 1.0 / h
+            w[2, ln] = 0.0
+        for j in range(i):
+            for ln in range(n):
+                w[4, ln] = 0.0
+            for k in range(j + 1):
+                for ln in range(n):
+                    w[4, ln] += z[j, k, ln] * z[i, k, ln]
+            for k in range(j + 1, i):
+                for ln in range(n):
+                    w[4, ln] += z[k, j, ln] * z[i, k, ln]
+            for ln in range(n):
+                e[j, ln] = w[4, ln] * w[1, ln]
+                w[2, ln] += e[j, ln] * z[i, j, ln]
+        for ln in range(n):
+            w[3, ln] = 0.5 * w[2, ln] * w[1, ln]
+        for j in range(i):
+            for ln in range(n):
+                e[j, ln] = e[j, ln] - w[3, ln] * z[i, j, ln]
+            for k in range(j + 1):
+                for ln in range(n):
+                    z[j, k, ln] -= z[i, j, ln] * e[k, ln] + e[j, ln] * z[i, k, ln]
+    else:
+        for ln in range(n):
+            e[i, ln] = z[i, l, ln]
+
+
+@njit(**JIT)
+def lane_flush(lanes, out, a, gram, d, e):  # pragma: no cover - compiled
+    """1/κ₂ of the gathered configurations into out (see the comment above LANES); the lanes are
+    empty afterwards. a, gram, d, e: inverse_condition_in's work arrays."""
+    A, Z, E, W, Q, N = lanes
+    nl = N[0]
+    if nl == 0:
+        return
+    N[0] = 0
+    nc, nr = a.shape
+    n = LANES
+    for ln in range(nl, n):  # unused lanes: a copy of lane 0 (their results are dropped)
+        for p in range(nc):
+            for r in range(nr):
+                A[p, r, ln] = A[p, r, 0]
+    # the Gram matrices' lower triangles and diagonals, all the reduction reads, as gram_of sums them
+    for p in range(nc):
+        for q in range(p, nc):
+            for ln in range(n):
+                W[0, ln] = 0.0
+            for r in range(nr):
+                for ln in range(n):
+                    W[0, ln] += A[p, r, ln] * A[q, r, ln]
+            for ln in range(n):
+                Z[q, p, ln] = W[0, ln]
+    for ln in range(n):
+        W[5, ln] = 0.0
+    if nc == 6:  # tridiagonalise's rows, unrolled as there
+        lane_householder_row(Z, E, W, 5)
+        lane_householder_row(Z, E, W, 4)
+        lane_householder_row(Z, E, W, 3)
+        lane_householder_row(Z, E, W, 2)
+        lane_householder_row(Z, E, W, 1)
+    elif nc == 3:
+        lane_householder_row(Z, E, W, 2)
+        lane_householder_row(Z, E, W, 1)
+    else:
+        for i in range(nc - 1, 0, -1):
+            lane_householder_row(Z, E, W, i)
+    for ln in range(nl):
+        if W[5, ln] == 0.0:
+            for i in range(nc):
+                d[i] = Z[i, i, ln]
+            for i in range(1, nc):
+                e[i - 1] = E[i, ln]
+            e[nc - 1] = 0.0
+            lo, hi = tridiagonal_extremes(d, e)
+            ratio = gram_ratio(lo, hi)
+        else:  # a row was to be scaled: this one alone, by the scalar routine
+            ratio = -2.0
+        if ratio < 0.0:
+            for p in range(nc):
+                for r in range(nr):
+                    a[p, r] = A[p, r, ln]
+            if ratio == -2.0:
+                gram_of(a, gram)
+                lo, hi = sym_extremes(gram, d, e)
+                ratio = gram_ratio(lo, hi)
+            if ratio < 0.0:
+                ratio = jacobi_ratio(a)
+        out[Q[ln]] = ratio
 
 
 # -- extreme eigenvalues of a small symmetric matrix (the Gram matrix of a kinematic Jacobian) ----

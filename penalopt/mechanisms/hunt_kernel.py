@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit, prange
 
 from ..engine import threads
-from ..engine.linalg import cos_sin, householder_row, tridiagonal_extremes
+from ..engine.linalg import LANES, cos_sin, householder_row, lane_householder_row, tridiagonal_extremes
 
 LAYER = threads.LAYER  # chosen when engine.threads is imported, before any kernel is launched
 forked = threads.forked
@@ -300,7 +300,7 @@ def _ratio(lo, hi):
 # registers: with the lane count read at run time LLVM vectorises them, and it was slower.)
 # Each tridiagonal form is then finished alone (its Laguerre steps vary in number). A pose
 # whose reduction would scale a row against under- or overflow is recomputed by _inv_kappa.
-_LANES = 8
+_LANES = LANES  # engine/linalg.py's: lane_householder_row is shared
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -325,57 +325,10 @@ def _lane_put(lanes, nl, q, sv, rv, tr):
     return nl + 1
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _lanehouseholder_row(z, e, w, i, n):
-    """_householder_row for every lane (w[0]: h, w[1]: 1/h, w[2]: f, w[3]: hh, w[4]: g, w[5]:
-    marks); a lane whose h would be scaled is marked (w[5] = 1), its numbers are not used."""
-    l = i - 1
-    if l > 0:
-        for ln in range(n):
-            w[0, ln] = 0.0
-        for k in range(i):
-            for ln in range(n):
-                w[0, ln] += z[i, k, ln] * z[i, k, ln]
-        for ln in range(n):
-            h = w[0, ln]
-            if not (h > 1e-150 and h < 1e150):
-                w[5, ln] = 1.0
-            f = z[i, l, ln]
-            g = -math.sqrt(h) if f >= 0.0 else math.sqrt(h)
-            e[i, ln] = g
-            h -= f * g
-            z[i, l, ln] = f - g
-            w[1, ln] = 1.0 / h
-            w[2, ln] = 0.0
-        for j in range(i):
-            for ln in range(n):
-                w[4, ln] = 0.0
-            for k in range(j + 1):
-                for ln in range(n):
-                    w[4, ln] += z[j, k, ln] * z[i, k, ln]
-            for k in range(j + 1, i):
-                for ln in range(n):
-                    w[4, ln] += z[k, j, ln] * z[i, k, ln]
-            for ln in range(n):
-                e[j, ln] = w[4, ln] * w[1, ln]
-                w[2, ln] += e[j, ln] * z[i, j, ln]
-        for ln in range(n):
-            w[3, ln] = 0.5 * w[2, ln] * w[1, ln]
-        for j in range(i):
-            for ln in range(n):
-                e[j, ln] = e[j, ln] - w[3, ln] * z[i, j, ln]
-            for k in range(j + 1):
-                for ln in range(n):
-                    z[j, k, ln] -= z[i, j, ln] * e[k, ln] + e[j, ln] * z[i, k, ln]
-    else:
-        for ln in range(n):
-            e[i, ln] = z[i, l, ln]
-
-
 @njit(cache=True, nogil=True, error_model="numpy")
 def _lane_flush(lanes, nl, lc, inv_kappa, m, b, wd, we):
     """1/κ of the nl gathered poses into inv_kappa (see the comment above _LANES); returns 0 (the
-    lanes are free again). w holds _lane_householder_row's work rows, w[5] the marks."""
+    lanes are free again). w holds linalg.lane_householder_row's work rows, w[5] the marks."""
     S, R, T, Q, mm, z, e, w, sv, rv, tr = lanes
     n = _LANES
     for ln in range(nl, n):  # unused lanes: a copy of lane 0 (their results are dropped)
@@ -409,11 +362,11 @@ def _lane_flush(lanes, nl, lc, inv_kappa, m, b, wd, we):
                 z[c, a, ln] = w[0, ln]
     for ln in range(n):
         w[5, ln] = 0.0
-    _lanehouseholder_row(z, e, w, 5, n)
-    _lanehouseholder_row(z, e, w, 4, n)
-    _lanehouseholder_row(z, e, w, 3, n)
-    _lanehouseholder_row(z, e, w, 2, n)
-    _lanehouseholder_row(z, e, w, 1, n)
+    lane_householder_row(z, e, w, 5)
+    lane_householder_row(z, e, w, 4)
+    lane_householder_row(z, e, w, 3)
+    lane_householder_row(z, e, w, 2)
+    lane_householder_row(z, e, w, 1)
     # the tridiagonal forms, each finished alone (_tridiagonal_extremes: Laguerre's steps differ
     # in number from pose to pose, and a lane would wait for the slowest)
     for ln in range(nl):

@@ -17,8 +17,8 @@ Newton–Raphson, so the border search brackets it first and the engine probes t
 first), and each pose's rotation is computed once (``configuration_data``, u[6:15]). Its Newton
 steps are hunt_kernel.py's: each leg's reach in its crank plane written once per pose (``begin``)
 and each crank angle's cosine and sine carried beside it and turned by the step (``step``), so a
-step makes no libm call. What it lacks: hunt.py's eigenvalue lanes (1/κ of eight poses at once;
-docs/parallel.md). tests/test_hunt_workspace.py holds the two equal.
+step makes no libm call. The engine reduces 1/κ₂ of eight poses side by side as hunt.py does
+(engine/linalg.py, docs/engine.md). tests/test_hunt_workspace.py holds the two equal.
 """
 
 from __future__ import annotations
