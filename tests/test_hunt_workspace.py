@@ -109,6 +109,22 @@ def test_the_closed_form_margin_and_the_probe_equal_the_shipped_kernel(pair):
     assert (probed.nr_iterations[deep] < full.nr_iterations[deep]).sum() >= 5  # where the failure is not next to home
 
 
+def test_the_margin_read_from_the_sweep_is_the_closed_form_pass_bit_for_bit(pair):
+    """begin_margin gives each solved pose's closed-form margin from the terms of its Newton
+    steps, and the engine reads those instead of a separate pass: evaluate's margin must be
+    margin()'s exactly, whether the sweep solved every pose (a value asked), stopped at its first
+    failure or began with the probe (so that some poses come from each source)."""
+    _, ws = pair
+    assert ws.begin_margin is not None
+    x = sample(60, seed=13)
+    alone = ws.margin(x)[0]
+    full = ws.evaluate(x)
+    assert 5 < full.feasible.sum() < len(x) - 5
+    for got in (full, ws.evaluate(x, need_value=False),
+                ws.evaluate(x, need_value=False, probe=np.where(full.feasible, -1, full.fail_index))):
+        assert np.array_equal(got.margin, alone, equal_nan=True)  # the same operations: no tolerance
+
+
 def test_a_feasibility_only_sweep_stops_at_its_first_failure(pair):
     _, ws = pair
     x = sample(120, seed=5)

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from penalopt.engine.linalg import GRAM_FLOOR, MEAN_FLOOR
 from penalopt.engine.tree import grid_points, grid_tree, tree_order
 from penalopt.engine.workspace import nearest_earlier_tree
 from penalopt.mechanisms import MECHANISMS, AssemblySettings
@@ -189,7 +190,7 @@ def lanes_against_scalar():
     from penalopt.engine.linalg import inverse_condition, lane_arrays, lane_flush, lane_put
 
     @njit(cache=False)
-    def both(J, w, counts):
+    def both(J, w, counts, floor):
         n, m, k = J.shape
         nc, nr = min(m, k), max(m, k)
         alone, together = np.empty(n), np.full(n, -1.0)
@@ -199,12 +200,12 @@ def lanes_against_scalar():
         c = 0
         for i in range(n):
             alone[i] = inverse_condition(J[i], w)
-            lane_put(lanes, i, J[i], w, together, a, gram, d, e)
+            lane_put(lanes, i, J[i], w, together, a, gram, d, e, floor)
             put += 1
             if put == counts[c % counts.size]:
-                lane_flush(lanes, together, a, gram, d, e)
+                lane_flush(lanes, together, a, gram, d, e, floor)
                 put, c = 0, c + 1
-        lane_flush(lanes, together, a, gram, d, e)
+        lane_flush(lanes, together, a, gram, d, e, floor)
         return alone, together
 
     return both
@@ -237,12 +238,46 @@ def test_jacobians_in_lanes_give_each_its_own_inverse_condition_bit_for_bit(lane
         q, _ = np.linalg.qr(rng.standard_normal((max(shape), max(shape))))
         J[i] = q[:shape[0], :shape[1]] / w
     counts = np.array([8, 3, 1, 8, 5, 8, 7, 2])
-    alone, together = lanes_against_scalar(np.ascontiguousarray(J), w, counts)
+    alone, together = lanes_against_scalar(np.ascontiguousarray(J), w, counts, GRAM_FLOOR)
     assert np.all(together >= 0.0)  # every matrix was flushed
     assert np.array_equal(alone, together)  # bit for bit, NaN-free (0 where not finite)
     assert np.all(alone[120:140] == 0.0)
     assert alone[150:160].max() < 1e-6 and alone[150:160].min() > 0.0  # Jacobi's small σ_min, kept
     assert 0.0 < alone[40:120].min()  # the scaled rows still have a condition number
+
+
+@pytest.mark.parametrize("shape", [(6, 6), (3, 3), (6, 3)])
+def test_lanes_of_a_mean_keep_the_gram_route_down_to_its_floor_within_its_error(lanes_against_scalar, shape):
+    """With MEAN_FLOOR (1/κ₂ only averaged: the GDI alone) the lanes take the Gram route down to
+    1/κ₂ = 1e-4 instead of Jacobi below 0.05. Against numpy's SVD its error is absolute, about
+    ε/(1/κ₂) (observed ≤ 0.75 ε/(1/κ₂) from 1 down to 1e-8, on 6 × 6, 3 × 3 and 6 × 3): asserted
+    ≤ 8 ε/(1/κ₂), and ≤ 1e-11 down to the floor (2.2e-12 at the floor by that model; a GDI in %
+    moves by less than 1e-9 of a percent). Below the floor, Jacobi's answer, the scalar
+    routine's to the bit. Planted once: MEAN_FLOOR = 1e-12 — the matrices near 1e-6 break the
+    1e-11 bound."""
+    rng = np.random.default_rng(7 + sum(shape))
+    nc = min(shape)
+    n = 160
+    w = np.ones(shape[1])
+    J = np.empty((n, *shape))
+    inv_kappa = np.logspace(0, -6, n)  # 1 … 1e-6, through the band between the two floors and below
+    for i in range(n):
+        u, _ = np.linalg.qr(rng.standard_normal((shape[0], shape[0])))
+        v, _ = np.linalg.qr(rng.standard_normal((shape[1], shape[1])))
+        sigma = np.linspace(1.0, inv_kappa[i], nc) * rng.uniform(0.1, 10.0)
+        J[i] = u[:, :nc] @ np.diag(sigma) @ v[:nc]
+    counts = np.array([8, 5, 8, 3])
+    alone, mean = lanes_against_scalar(np.ascontiguousarray(J), w, counts, MEAN_FLOOR)
+    sv = np.linalg.svd(J, compute_uv=False)
+    exact = sv[:, -1] / sv[:, 0]
+    gram = exact >= MEAN_FLOOR * (1 + 1e-6)
+    band = gram & (exact < GRAM_FLOOR)
+    assert band.sum() > 30  # matrices that changed route
+    err = np.abs(mean[gram] - exact[gram])
+    assert np.all(err <= 8 * np.finfo(float).eps / exact[gram]) and err.max() <= 1e-11
+    below = exact < MEAN_FLOOR * (1 - 1e-6)
+    assert below.sum() > 10 and np.array_equal(mean[below], alone[below])  # Jacobi, as the scalar routine
+    assert np.array_equal(mean[exact >= GRAM_FLOOR], alone[exact >= GRAM_FLOOR])  # above both floors: the same route
 
 
 def _outputs_one_by_one(mech, designs, **kw):

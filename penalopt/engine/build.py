@@ -33,7 +33,7 @@ TEMPLATE = Path(__file__).with_name("kernel.py")
 SHARED = tuple(Path(__file__).with_name(n) for n in ("linalg.py", "borrow.py"))  # compiled into every kernel: its digest
 REQUIRED = ("initial_guess", "residual", "quantities", "values")
 OPTIONAL = ("jac_v", "jac_u", "residual_scale", "checks", "constraints", "kinematic_jacobian", "prepare",
-            "jacobians", "conditioning_measure", "assembly_margin", "step", "begin")
+            "jacobians", "conditioning_measure", "assembly_margin", "step", "begin", "begin_margin")
 _BUILT: dict[str, ModuleType] = {}
 _LOCK = threading.Lock()
 

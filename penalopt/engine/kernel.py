@@ -21,8 +21,8 @@ import numpy as np
 from numba import njit, prange
 
 from penalopt.engine.borrow import borrowed
-from penalopt.engine.linalg import (JIT, PARTITIONED, conditioning, inverse_condition_in, is_diagonal, lane_arrays,
-                                    lane_flush, lane_put, sign, solve)
+from penalopt.engine.linalg import (GRAM_FLOOR, JIT, MEAN_FLOOR, PARTITIONED, conditioning, inverse_condition_in,
+                                    is_diagonal, lane_arrays, lane_flush, lane_put, sign, solve)
 
 # the engine's option slots in the settings array S (float64, built by EngineMechanism)
 S_ITER_MAX, S_TOL, S_MODE, S_EPS, S_NEED_VALUE = 0, 1, 2, 3, 4
@@ -122,6 +122,7 @@ values = user_values  # noqa: F821
 jac_v = user_jac_v if user_jac_v is not None else _fd_jac_v  # noqa: F821
 jac_u = user_jac_u if user_jac_u is not None else _fd_jac_u  # noqa: F821
 residual_scale = user_residual_scale if user_residual_scale is not None else _unit_scale  # noqa: F821
+UNIT_SCALE = user_residual_scale is None  # noqa: F821  (x / 1.0 is x: Newton–Raphson skips those divisions)
 checks = user_checks if user_checks is not None else _no_checks  # noqa: F821
 constraints = user_constraints if user_constraints is not None else _nothing  # noqa: F821
 OWN_CONDITIONING = user_conditioning_measure is not None  # noqa: F821
@@ -141,6 +142,9 @@ OWN_STEP = user_step is not None  # noqa: F821
 # the mechanism's numbers of a configuration that do not change with v, into its carried numbers
 # once before Newton–Raphson there (a leg's reach at a pose, say)
 OWN_BEGIN = user_begin is not None  # noqa: F821
+# begin's work that also returns assembly_margin at the configuration, from the same terms (the
+# same bits): a sweep then needs no separate margin pass over the configurations it solved
+OWN_BEGIN_MARGIN = OWN_MARGIN and user_begin_margin is not None  # noqa: F821
 
 
 @njit(**JIT)
@@ -154,7 +158,13 @@ def _subtract(p, u, v, dv, c):  # pragma: no cover - compiled
         v[q] -= dv[q]
 
 
+@njit(**JIT)
+def _no_begin_margin(p, u, v, c):  # pragma: no cover - compiled
+    return np.nan
+
+
 begin = user_begin if OWN_BEGIN else _nothing_at  # noqa: F821
+begin_margin = user_begin_margin if OWN_BEGIN_MARGIN else _no_begin_margin  # noqa: F821
 take_step = user_step if OWN_STEP else _subtract  # noqa: F821
 
 
@@ -176,7 +186,8 @@ def newton(p, u, v, c, scale, iter_max, tol, h, jv, step, w, r, jv_at, ju_at, di
             residual(p, u, v, c, h)
         res = 0.0
         for q in range(m):
-            h[q] /= scale[q]
+            if not UNIT_SCALE:
+                h[q] /= scale[q]
             x = abs(h[q])
             if not math.isfinite(x):
                 res = np.inf
@@ -193,7 +204,7 @@ def newton(p, u, v, c, scale, iter_max, tol, h, jv, step, w, r, jv_at, ju_at, di
             src = jv
         if diagonal or is_diagonal(src):  # each equation its own unknown (a parallel robot's legs)
             for q in range(m):
-                d = src[q, q] / scale[q]
+                d = src[q, q] if UNIT_SCALE else src[q, q] / scale[q]
                 if d == 0.0 or not math.isfinite(d):
                     return False, it
                 step[q] = h[q] / d
@@ -202,7 +213,7 @@ def newton(p, u, v, c, scale, iter_max, tol, h, jv, step, w, r, jv_at, ju_at, di
         else:
             for a in range(m):
                 for b in range(m):
-                    jv[a, b] = src[a, b] / scale[a]
+                    jv[a, b] = src[a, b] if UNIT_SCALE else src[a, b] / scale[a]
             if not solve(jv, h, step, w, r):
                 return False, it
         take_step(p, u, v, step, c)
@@ -250,13 +261,16 @@ def design_constraints(p, C, n_constraints):  # pragma: no cover - compiled
 
 
 @njit(**JIT)
-def least_assembly_margin(p, U, C):  # pragma: no cover - compiled
+def least_assembly_margin(p, U, C, meas_at, ok_at):  # pragma: no cover - compiled
     """(least, configuration) of the mechanism's assembly_margin over every configuration (NaN
-    ones skipped; NaN and −1 where none is a number)."""
+    ones skipped; NaN and −1 where none is a number). Where ok_at[i] ≠ 0 (configuration i was
+    solved: ok_at may be empty), begin_margin gave it already, at meas_at[i, 1]."""
     p, U, C = borrowed(p), borrowed(U), borrowed(C)  # held by the caller: no counting per configuration
+    meas_at, ok_at = borrowed(meas_at), borrowed(ok_at)
+    known = ok_at.size == U.shape[0]
     best, at = np.inf, -1
     for i in range(U.shape[0]):
-        x = assembly_margin(p, U[i], C)
+        x = meas_at[i, 1] if known and ok_at[i] != 0 else assembly_margin(p, U[i], C)
         if x < best:
             best, at = x, i
     return (best if at >= 0 else np.nan), at
@@ -288,14 +302,22 @@ def borrowed_lanes(lanes):  # pragma: no cover - compiled
 
 
 @njit(inline="always", **JIT)
-def flush_lanes(wk, ik_at):  # pragma: no cover - compiled
+def flush_lanes(wk, ik_at, S):  # pragma: no cover - compiled
     """The 1/κ of the configurations still in this thread's lanes, into ik_at."""
-    lane_flush(wk[16], ik_at, wk[12], wk[13], wk[14], wk[15])
+    lane_flush(wk[16], ik_at, wk[12], wk[13], wk[14], wk[15], gram_floor(S))
+
+
+@njit(inline="always", **JIT)
+def gram_floor(S):  # pragma: no cover - compiled
+    """The lanes' Gram floor: MEAN_FLOOR where 1/κ₂ is only averaged (no worst 1/κ₂, no workspace
+    fraction among the objectives; the lanes serve only where no dexterity test reads it), else
+    GRAM_FLOOR (linalg.py)."""
+    return MEAN_FLOOR if S[S_SLOT_WORST] < 0 and S[S_SLOT_FRACTION] < 0 else GRAM_FLOOR
 
 
 @njit(inline="always", **JIT)
 def solve_configuration(i, is_root, p, C, U, parent, dscale, S, k, scale, weights, root_sign, index, need_q,
-                        n_checks, wk, v_all, b_all, ok_at, it_at, meas_at, ik_at, chk_at, q_at,
+                        n_checks, wk, v_all, b_all, bvu_at, ok_at, it_at, meas_at, ik_at, chk_at, q_at,
                         dead):  # pragma: no cover - compiled
     """Close configuration i and compute what its tests and quantities need, into the
     per-configuration arrays: the initial guess at the root, else the predictor from its parent
@@ -319,7 +341,7 @@ def solve_configuration(i, is_root, p, C, U, parent, dscale, S, k, scale, weight
             for s in range(v.size):
                 v[s] = v_all[a, s]
         moved = False
-        for s in range(m):
+        for s in range(m if bvu_at[a] != 0 else 0):  # the parent's B_vu, where it has one
             dv = 0.0
             for t in range(k):
                 dv += b_all[a, s, t] * (u[t] - U[a, t])
@@ -329,9 +351,14 @@ def solve_configuration(i, is_root, p, C, U, parent, dscale, S, k, scale, weight
                 moved = moved or dv != 0.0
             else:
                 v[s] = v_all[a, s] + dv
+        if not OWN_STEP and bvu_at[a] == 0:  # dv = 0 (+ 0.0 as the sum gives it: the same bits)
+            for s in range(m):
+                v[s] = v_all[a, s] + 0.0
         if OWN_STEP and moved:
             take_step(p, u, v, step, C)
-    if OWN_BEGIN:
+    if OWN_BEGIN_MARGIN:
+        meas_at[i, 1] = begin_margin(p, u, v, C)
+    elif OWN_BEGIN:
         begin(p, u, v, C)
     ok, it = newton(p, u, v, C, scale, int(S[S_ITER_MAX]), S[S_TOL], h, jvs, step, w, r, jv, ju, S[S_DIAGONAL] != 0.0)
     for s in range(v.size):
@@ -351,7 +378,7 @@ def solve_configuration(i, is_root, p, C, U, parent, dscale, S, k, scale, weight
         measure, det = conditioning_measure(p, u, v, jv, ju, C), np.nan
     else:
         measure, det = conditioning(mode, jv, ju, dscale, root_sign, jvs, w)
-    meas_at[i] = measure
+    meas_at[i, 0] = measure
     fails = not measure >= S[S_EPS]
     # B_vu = −J_v⁻¹ J_u for the children (0 where J_v is singular, or J_u is 0: no predictor)
     moves = False
@@ -359,23 +386,26 @@ def solve_configuration(i, is_root, p, C, U, parent, dscale, S, k, scale, weight
         for t in range(k):
             if ju[s, t] != 0.0:
                 moves = True
+    bvu_at[i] = 1 if moves else 0  # read by the children: b_all[i] only where 1 (it is not cleared per design)
     for t in range(k if moves else 0):
         for s in range(m):
             col[s] = -ju[s, t]
-        if solve(jv, col, step, w, r):
-            for s in range(m):
-                b_all[i, s, t] = step[s]
+        written = solve(jv, col, step, w, r)
+        for s in range(m):
+            b_all[i, s, t] = step[s] if written else 0.0
     if index:  # the dexterity of the kinematic Jacobian J (m, k): joint rates from input rates
         if OWN_KINEMATIC_JACOBIAN:
             kinematic_jacobian(p, u, v, jv, ju, C, kin)
-        else:
+        elif moves:
             kin[:, :] = b_all[i]
+        else:
+            kin[:, :] = 0.0
         if S[S_IK_EPS] > 0.0:  # the dexterity test: 1/κ now
             ik = inverse_condition_in(kin, weights, ka, kg, kd, ke)
             ik_at[i] = ik
             fails = fails or not ik >= S[S_IK_EPS]
         else:  # nothing reads it before the reduction: with LANES − 1 others (1/κ ≥ 0 passes ε ≤ 0)
-            lane_put(lanes, i, kin, weights, ik_at, ka, kg, kd, ke)
+            lane_put(lanes, i, kin, weights, ik_at, ka, kg, kd, ke, gram_floor(S))
     if n_checks > 0:
         checks(p, u, v, jv, ju, C, chk)
         for j in range(n_checks):
@@ -393,7 +423,7 @@ def solve_configuration(i, is_root, p, C, U, parent, dscale, S, k, scale, weight
 
 @njit(**JIT)
 def solve_list(seq, lo, hi, stop_early, p, C, U, parent, dscale, S, k, scale, weights, root_sign, index, need_q,
-               n_checks, wk, v_all, b_all, ok_at, it_at, meas_at, ik_at, chk_at, q_at,
+               n_checks, wk, v_all, b_all, bvu_at, ok_at, it_at, meas_at, ik_at, chk_at, q_at,
                dead):  # pragma: no cover - compiled
     """solve_configuration for seq[lo:hi] in that order, each after its parent; stops where
     Newton–Raphson fails (outside a candidate region) or, with stop_early, at any failing test.
@@ -403,23 +433,24 @@ def solve_list(seq, lo, hi, stop_early, p, C, U, parent, dscale, S, k, scale, we
     seq, p, C, U, parent, dscale, S, scale, weights = (borrowed(seq), borrowed(p), borrowed(C), borrowed(U),
                                                        borrowed(parent), borrowed(dscale), borrowed(S),
                                                        borrowed(scale), borrowed(weights))
-    v_all, b_all, ok_at, it_at, meas_at = borrowed(v_all), borrowed(b_all), borrowed(ok_at), borrowed(it_at), borrowed(meas_at)
+    v_all, b_all, bvu_at, ok_at = borrowed(v_all), borrowed(b_all), borrowed(bvu_at), borrowed(ok_at)
+    it_at, meas_at = borrowed(it_at), borrowed(meas_at)
     ik_at, chk_at, q_at, dead = borrowed(ik_at), borrowed(chk_at), borrowed(q_at), borrowed(dead)
     wk = borrowed_work(wk)
     candidate = S[S_REGION] != 0.0
     for pos in range(lo, hi):
         i = seq[pos]
         fails, _ = solve_configuration(i, False, p, C, U, parent, dscale, S, k, scale, weights, root_sign, index,
-                                       need_q, n_checks, wk, v_all, b_all, ok_at, it_at, meas_at, ik_at, chk_at,
+                                       need_q, n_checks, wk, v_all, b_all, bvu_at, ok_at, it_at, meas_at, ik_at, chk_at,
                                        q_at, dead)
         if (ok_at[i] == 2 and not candidate) or (stop_early and fails):
             break
-    flush_lanes(wk, ik_at)
+    flush_lanes(wk, ik_at, S)
 
 
 @njit(parallel=True, **JIT)
 def solve_parts(split, split_len, stop_early, p, C, U, parent, dscale, S, k, scale, weights, root_sign, index,
-                need_q, n_checks, n_q, v_all, b_all, ok_at, it_at, meas_at, ik_at, chk_at, q_at,
+                need_q, n_checks, n_q, v_all, b_all, bvu_at, ok_at, it_at, meas_at, ik_at, chk_at, q_at,
                 dead):  # pragma: no cover - compiled
     """solve_list for one design with its configurations shared among numba's threads: row t of
     split is a thread's whole subtrees of the root's children, in tree order (tree.split_subtrees),
@@ -429,7 +460,7 @@ def solve_parts(split, split_len, stop_early, p, C, U, parent, dscale, S, k, sca
     for t in prange(split.shape[0]):
         wk = work_arrays(m, k, n_checks, n_q, n_carried)
         solve_list(split[t], 0, split_len[t], stop_early, p, C, U, parent, dscale, S, k, scale, weights, root_sign,
-                   index, need_q, n_checks, wk, v_all, b_all, ok_at, it_at, meas_at, ik_at, chk_at, q_at, dead)
+                   index, need_q, n_checks, wk, v_all, b_all, bvu_at, ok_at, it_at, meas_at, ik_at, chk_at, q_at, dead)
 
 
 @njit(**JIT)
@@ -480,10 +511,11 @@ def design(d, P, C0, U, parent, order, dscale, S, reducers, n_checks, n_constrai
     # whether it is outside a candidate region (failed, or below one that failed)
     n_carried = int(S[S_CARRIED])
     v_all = np.empty((kk, m + n_carried))
-    b_all = np.zeros((kk, m, k))
+    b_all = np.empty((kk, m, k))  # B_vu where bvu_at is 1; both written at each converged configuration
+    bvu_at = np.empty(kk, dtype=np.int8)
     ok_at = np.zeros(kk, dtype=np.int8)
     it_at = np.zeros(kk, dtype=np.int64)
-    meas_at = np.empty(kk)
+    meas_at = np.empty((kk, 2))  # the conditioning measure; assembly_margin where begin_margin gave it
     ik_at = np.zeros(kk)
     chk_at = np.empty((kk if n_checks > 0 else 1, max(n_checks, 1)))
     q_at = np.empty((kk if need_q else 1, max(n_q, 1)))
@@ -513,19 +545,19 @@ def design(d, P, C0, U, parent, order, dscale, S, reducers, n_checks, n_constrai
         ok_at[:] = 0
         dead[:] = False
         root_fails, det = solve_configuration(root, True, p, C, U, parent, dscale, S, k, scale, weights, np.nan,
-                                              index, need_q, n_checks, wk, v_all, b_all, ok_at, it_at, meas_at,
+                                              index, need_q, n_checks, wk, v_all, b_all, bvu_at, ok_at, it_at, meas_at,
                                               ik_at, chk_at, q_at, dead)
         root_sign = sign(det)
         if not (ok_at[root] == 2 or (stop_early and root_fails)):
             if split.shape[0] > 1 and phase == phases - 1:
                 solve_parts(split, split_len, stop_early, p, C, U, parent, dscale, S, k, scale, weights, root_sign,
-                            index, need_q, n_checks, n_q, v_all, b_all, ok_at, it_at, meas_at, ik_at, chk_at, q_at,
-                            dead)
+                            index, need_q, n_checks, n_q, v_all, b_all, bvu_at, ok_at, it_at, meas_at, ik_at, chk_at,
+                            q_at, dead)
             else:
                 solve_list(seq, 1, seq.size, stop_early, p, C, U, parent, dscale, S, k, scale, weights, root_sign,
-                           index, need_q, n_checks, wk, v_all, b_all, ok_at, it_at, meas_at, ik_at, chk_at, q_at,
-                           dead)
-        flush_lanes(wk, ik_at)  # the root's 1/κ, and any left when the list stopped early or failed at the root
+                           index, need_q, n_checks, wk, v_all, b_all, bvu_at, ok_at, it_at, meas_at, ik_at, chk_at,
+                           q_at, dead)
+        flush_lanes(wk, ik_at, S)  # the root's 1/κ, and any left when the list stopped early or failed at the root
         # the configurations' tests and quantities, read in tree order
         for j in range(n_q):
             acc[j] = np.inf if reducers[j] == MIN else (-np.inf if reducers[j] == MAX else 0.0)
@@ -553,7 +585,7 @@ def design(d, P, C0, U, parent, order, dscale, S, reducers, n_checks, n_constrai
                     first, fcode = pos, NR
                 closed = False
                 break
-            measure = meas_at[i]
+            measure = meas_at[i, 0]
             if measure < cmin:
                 cmin = measure
             cm = (measure - eps) / eps if eps > 0 else measure  # ≥ 0 exactly where measure ≥ eps
@@ -634,7 +666,8 @@ def design(d, P, C0, U, parent, order, dscale, S, reducers, n_checks, n_constrai
     if first < kk:
         where[d] = seq[first]
     if OWN_MARGIN:
-        margin[d] = least_assembly_margin(p, U, C)[0]
+        solved = ok_at if OWN_BEGIN_MARGIN else np.empty(0, dtype=np.int8)  # where begin_margin gave it
+        margin[d] = least_assembly_margin(p, U, C, meas_at, solved)[0]
     if closed:
         cond_min[d] = cmin
         if not OWN_MARGIN:
@@ -690,7 +723,7 @@ def margin_row(d, P, C0, U, S, n_constraints, at, margin, where):  # pragma: no 
     if q >= 0 and q < U.shape[0]:
         margin[d], where[d] = assembly_margin(p, U[q], C), q
     else:
-        margin[d], where[d] = least_assembly_margin(p, U, C)
+        margin[d], where[d] = least_assembly_margin(p, U, C, np.empty((0, 2)), np.empty(0, dtype=np.int8))
 
 
 @njit(parallel=True, **JIT)

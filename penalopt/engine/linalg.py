@@ -167,6 +167,11 @@ def conditioning(mode, jv, ju, dscale, root_sign, scaled, w):  # pragma: no cove
 # 1/κ₂ at or above this comes from the Gram matrix's extreme eigenvalues, which square κ: their
 # relative error, about n·ε·κ², is below 1e-12 there (κ ≤ 20); below it, one-sided Jacobi
 GRAM_FLOOR = 0.05
+# Where 1/κ₂ is only averaged (the GDI alone: no dexterity test, no worst 1/κ₂, no workspace
+# fraction), the lanes keep the Gram route down to this: its error there is absolute, about
+# n·ε/(2·(1/κ₂)) ≤ 1e-11, a millionth of a millionth of a GDI in %, and Jacobi (three times the
+# cost of a whole pose) is left to the matrices below it, or where the Gram route fails
+MEAN_FLOOR = 1e-4
 
 
 @njit(**JIT)
@@ -193,7 +198,7 @@ def inverse_condition_in(j, weights, a, gram, d, e):  # pragma: no cover - compi
         return 0.0
     gram_of(a, gram)
     lo, hi = sym_extremes(gram, d, e)
-    ratio = gram_ratio(lo, hi)
+    ratio = gram_ratio(lo, hi, GRAM_FLOOR)
     return ratio if ratio >= 0.0 else jacobi_ratio(a)
 
 
@@ -229,12 +234,13 @@ def gram_of(a, gram):  # pragma: no cover - compiled
 
 
 @njit(inline="always", **JIT)
-def gram_ratio(lo, hi):  # pragma: no cover - compiled
-    """sqrt(λ_min/λ_max) of the Gram matrix where it is at least GRAM_FLOOR (1 where λ_min is a
-    rounding above λ_max); −1 where the singular values must come from Jacobi instead."""
+def gram_ratio(lo, hi, floor):  # pragma: no cover - compiled
+    """sqrt(λ_min/λ_max) of the Gram matrix where it is at least floor (GRAM_FLOOR, or MEAN_FLOOR
+    for the lanes of a mean; 1 where λ_min is a rounding above λ_max); −1 where the singular
+    values must come from Jacobi instead."""
     if hi > 0 and lo > 0 and math.isfinite(hi):
         ratio = math.sqrt(lo / hi)
-        if ratio >= GRAM_FLOOR and ratio <= 1.0:
+        if ratio >= floor and ratio <= 1.0:
             return ratio
         if ratio > 1.0:  # equal eigenvalues, λ_min a rounding above λ_max
             return 1.0
@@ -301,7 +307,7 @@ def lane_arrays(nc, nr):  # pragma: no cover - compiled
 
 
 @njit(inline="always", **JIT)
-def lane_put(lanes, i, j, weights, out, a, gram, d, e):  # pragma: no cover - compiled
+def lane_put(lanes, i, j, weights, out, a, gram, d, e, floor):  # pragma: no cover - compiled
     """Gather configuration i's j·diag(weights) into the next lane (out[i] = 0 at once where an
     entry is not finite), and flush the lanes into out where they are full."""
     A, Q, N = lanes[0], lanes[4], lanes[5]
@@ -316,7 +322,7 @@ def lane_put(lanes, i, j, weights, out, a, gram, d, e):  # pragma: no cover - co
     Q[nl] = i
     N[0] = nl + 1
     if nl + 1 == LANES:
-        lane_flush(lanes, out, a, gram, d, e)
+        lane_flush(lanes, out, a, gram, d, e, floor)
 
 
 @njit(inline="always", **JIT)
@@ -368,7 +374,7 @@ def lane_householder_row(z, e, w, i):  # pragma: no cover - compiled
 
 
 @njit(**JIT)
-def lane_flush(lanes, out, a, gram, d, e):  # pragma: no cover - compiled
+def lane_flush(lanes, out, a, gram, d, e, floor):  # pragma: no cover - compiled
     """1/κ₂ of the gathered configurations into out (see the comment above LANES); the lanes are
     empty afterwards. a, gram, d, e: inverse_condition_in's work arrays."""
     A, Z, E, W, Q, N = lanes
@@ -414,7 +420,7 @@ def lane_flush(lanes, out, a, gram, d, e):  # pragma: no cover - compiled
                 e[i - 1] = E[i, ln]
             e[nc - 1] = 0.0
             lo, hi = tridiagonal_extremes(d, e)
-            ratio = gram_ratio(lo, hi)
+            ratio = gram_ratio(lo, hi, floor)
         else:  # a row was to be scaled: this one alone, by the scalar routine
             ratio = -2.0
         if ratio < 0.0:
@@ -424,7 +430,7 @@ def lane_flush(lanes, out, a, gram, d, e):  # pragma: no cover - compiled
             if ratio == -2.0:
                 gram_of(a, gram)
                 lo, hi = sym_extremes(gram, d, e)
-                ratio = gram_ratio(lo, hi)
+                ratio = gram_ratio(lo, hi, floor)
             if ratio < 0.0:
                 ratio = jacobi_ratio(a)
         out[Q[ln]] = ratio

@@ -21,6 +21,7 @@ function (static method)                           out            what it is
 ``assembly_margin(p, u, c)`` (optional)            returns float  a closed-form margin of configuration u
 ``step(p, u, v, dv, c)`` (with ``carried_size``)   v (m + carried) v ← v − dv, and the numbers carried at v[m:]
 ``begin(p, u, v, c)`` (optional, with carried)     v[m:]          numbers of configuration u, before its Newton steps
+``begin_margin(p, u, v, c)`` (optional)            returns float  begin's work, returning assembly_margin(p, u, c)
 =================================================  =============  ==========================================
 
 p is the design (d,), u a configuration (k,), v the dependent coordinates (m,), c the
@@ -109,6 +110,11 @@ class EngineMechanism(Mechanism):
     # initial guess or the parent; writes numbers of configuration u that do not change with v
     # (a leg's reach at a pose) into the carried numbers, for the functions of its steps to read
     begin = None
+    # (p, u, v, c) → float, with assembly_margin and carried_size: begin's work, returning
+    # assembly_margin(p, u, c) computed from the same terms in the same order (the same bits).
+    # The engine calls it instead of begin, and the design's margin then needs no separate pass
+    # over the configurations the sweep solved (the terms a leg's reach and its margin share)
+    begin_margin = None
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -131,11 +137,14 @@ class EngineMechanism(Mechanism):
         if missing:
             raise MechanismContractError(f"{type(self).__name__} does not define {', '.join(missing)}()")
         cls = type(self)
-        if cls.carried_size and ((cls.step is None and cls.begin is None)
+        if cls.carried_size and ((cls.step is None and cls.begin is None and cls.begin_margin is None)
                                  or (cls.jac_v is None and cls.jacobians is None)):
             raise MechanismContractError(f"{cls.__name__}.carried_size = {cls.carried_size} needs step() or begin() "
                                          "to write them, and jac_v() or jacobians() (central differences would "
                                          "not move the carried numbers)")
+        if cls.begin_margin is not None and (cls.assembly_margin is None or not cls.carried_size):
+            raise MechanismContractError(f"{cls.__name__}.begin_margin() returns assembly_margin() and writes the "
+                                         "carried numbers: it needs both assembly_margin and carried_size")
         if (cls.step is not None or cls.begin is not None) and not cls.carried_size:
             raise MechanismContractError(f"{cls.__name__}: step() and begin() need carried_size, "
                                          "the numbers they write")
@@ -258,7 +267,19 @@ class EngineMechanism(Mechanism):
         return cache[parts]
 
     def kernel_settings(self, need_value: bool) -> np.ndarray:
-        """The settings array S the kernel reads (kernel.py, S_ITER_MAX …)."""
+        """The settings array S the kernel reads (kernel.py, S_ITER_MAX …), built once for each
+        need_value, settings object and ε and kept (the kernel never writes it): building it took
+        12 µs, nine times a one-configuration margin(at=) call's compiled work."""
+        key = (bool(need_value), tuple(self.eps.items()))
+        kept = self.__dict__.get("_kept_settings")
+        if kept is None or kept[0] is not self.settings:
+            kept = self._kept_settings = (self.settings, {})
+        got = kept[1].get(key)
+        if got is None:
+            got = kept[1][key] = self._build_kernel_settings(need_value)
+        return got
+
+    def _build_kernel_settings(self, need_value: bool) -> np.ndarray:
         s = self.settings
         return np.concatenate([[s.iter_max, s.nr_tol, MODES[s.conditioning], self.eps_in_force(), float(need_value)],
                                self.index_settings(),

@@ -15,10 +15,11 @@ the continuation starts each pose from its parent's crank angles without a tange
 hunt.py's closed form ∏cos²γ_i/ε² − 1 from each leg's reach (``assembly_margin``: no
 Newton–Raphson, so the border search brackets it first and the engine probes the failing pose
 first), and each pose's rotation is computed once (``configuration_data``, u[6:15]). Its Newton
-steps are hunt_kernel.py's: each leg's reach in its crank plane written once per pose (``begin``)
-and each crank angle's cosine and sine carried beside it and turned by the step (``step``), so a
-step makes no libm call. The engine reduces 1/κ₂ of eight poses side by side as hunt.py does
-(engine/linalg.py, docs/engine.md). tests/test_hunt_workspace.py holds the two equal.
+steps are hunt_kernel.py's: each leg's reach in its crank plane written once per pose
+(``begin_margin``, which returns the pose's closed-form margin from the same terms, so that the
+sweep needs no separate margin pass) and each crank angle's cosine and sine carried beside it and
+turned by the step (``step``), so a step makes no libm call. The engine reduces 1/κ₂ of eight
+poses side by side as hunt.py does (engine/linalg.py, docs/engine.md). tests/test_hunt_workspace.py holds the two equal.
 """
 
 from __future__ import annotations
@@ -83,22 +84,17 @@ class HuntWorkspace(WorkspaceMechanism):
 
     @staticmethod
     def assembly_margin(p, u, c):  # hunt.py's closed-form margin: P/ε² − 1, P = ± ∏ cos²γ
-        ls2 = p[2] * p[2]
-        prod = 1.0
-        closes = True
+        prod, closes = 1.0, True
         for i in range(6):
-            du, dw, k = _crank_plane(p, u, c, 1 + i * LEG)
-            rho = _norm2(du, dw)
-            tau2 = (rho - k) * (rho + k) / ls2  # cos²γ of the closed form, < 0 where the leg cannot close
-            tau2 = tau2 if math.isfinite(tau2) else -math.inf
-            closes = closes and tau2 >= 0.0
-            prod *= abs(tau2)
+            _du, _dw, _k, tau2 = _leg_reach_margin(p, u, c, i)
+            closes, prod = closes and tau2 >= 0.0, prod * abs(tau2)
         return (prod if closes else -prod) / (c[0] * c[0]) - 1.0
 
     # carried beside the six crank angles: each one's (cos φ_i, sin φ_i) at v[6 + 2i], v[7 + 2i],
     # turned with φ_i at each step, so that a Newton step costs no libm call (as hunt_kernel.py's
     # legs); and each leg's reach in its crank plane at the pose, (k_i, du_i, dw_i) at v[18 + 3i …],
-    # written once per pose by begin(), so that a step is h_i = 2 LI (k_i − du_i cos φ_i − dw_i sin φ_i)/LS²
+    # written once per pose by begin_margin(), so that a step is
+    # h_i = 2 LI (k_i − du_i cos φ_i − dw_i sin φ_i)/LS²
     carried_size = 30
     diagonal_jv = True  # leg i's equation has crank angle i alone
 
@@ -119,23 +115,28 @@ class HuntWorkspace(WorkspaceMechanism):
             v[6 + 2 * i], v[7 + 2 * i] = cph * cs + sph * ss, sph * cs - cph * ss
 
     @staticmethod
-    def begin(p, u, v, c):  # each leg's reach in its crank plane at pose u: (k, du, dw)
+    def begin_margin(p, u, v, c):  # each leg's reach in its crank plane at pose u, (k, du, dw), and
+        prod, closes = 1.0, True   # assembly_margin from it: the same operations, the same bits
         for i in range(6):
-            du, dw, k = _crank_plane(p, u, c, 1 + i * LEG)
+            du, dw, k, tau2 = _leg_reach_margin(p, u, c, i)
             v[18 + 3 * i], v[19 + 3 * i], v[20 + 3 * i] = k, du, dw
+            closes, prod = closes and tau2 >= 0.0, prod * abs(tau2)
+        return (prod if closes else -prod) / (c[0] * c[0]) - 1.0
 
     # h_i = (|P_i − C_i|² − LS²)/LS² with |P_i − C_i|² = |d|² + LI² − 2 LI (du cos φ + dw sin φ)
     # (û, ŵ orthonormal, |C_i − A_i| = LI): the 3-D residual from the crank-plane reach
     @staticmethod
     def residual(p, u, v, c, out):
+        f = _leg_factor(p)
         for i in range(6):
-            out[i] = _leg_h(p, v, i)[0]
+            out[i] = _leg_h(p, v, i, f)[0]
 
     @staticmethod
     def jac_v(p, u, v, c, out):
         _zero(out)
+        f = _leg_factor(p)
         for i in range(6):
-            out[i, i] = _leg_h(p, v, i)[1]
+            out[i, i] = _leg_h(p, v, i, f)[1]
 
     @staticmethod
     def jac_u(p, u, v, c, out):  # no predictor: each pose starts from its parent's angles, as hunt.py
@@ -145,15 +146,22 @@ class HuntWorkspace(WorkspaceMechanism):
     def jacobians(p, u, v, c, h, jv, ju):  # h and J_v from one pass over the legs (the engine's Newton steps)
         _zero(jv)
         _zero(ju)
+        f = _leg_factor(p)
         for i in range(6):
-            h[i], jv[i, i] = _leg_h(p, v, i)
+            h[i], jv[i, i] = _leg_h(p, v, i, f)
 
+    # hunt.py's normalised det: ∏ |cos γ_i| over the legs, from the numbers carried beside v as in
+    # hunt_kernel.py: with c = LI(cos φ û + sin φ ŵ) and e ⟂ û, ŵ, s·(e×c) = LI (dw cos φ − du sin φ)
+    # and |e×c| = LI, so |cos γ| = |dw cos φ − du sin φ| / |s|, where |s|² = |d|² + LI² − 2 c·d =
+    # LS² + 2 LI (k − du cos φ − dw sin φ)
     @staticmethod
-    def conditioning_measure(p, u, v, jv, ju, c):  # hunt.py's normalised det: ∏ |cos γ_i| over the legs
+    def conditioning_measure(p, u, v, jv, ju, c):
+        li, ls2 = p[1], p[2] * p[2]
         prod = 1.0
         for i in range(6):
-            s0, s1, s2, e0, e1, e2, _r0, _r1, _r2, tr = _leg_terms(p, u, v, c, i)
-            cos = abs(tr) / (math.sqrt(s0 * s0 + s1 * s1 + s2 * s2) * math.sqrt(e0 * e0 + e1 * e1 + e2 * e2))
+            cph, sph = v[6 + 2 * i], v[7 + 2 * i]
+            k, du, dw = v[18 + 3 * i], v[19 + 3 * i], v[20 + 3 * i]
+            cos = abs(dw * cph - du * sph) / math.sqrt(ls2 + 2.0 * li * (k - du * cph - dw * sph))
             prod *= cos if math.isfinite(cos) else 0.0
         return prod
 
@@ -245,9 +253,26 @@ def _crank_plane(p, u, c, o):  # pragma: no cover - compiled
 
 
 @jit(inline="always")
-def _leg_h(p, v, i):  # pragma: no cover - compiled
-    """(h_i, ∂h_i/∂φ_i) from leg i's crank-plane reach (begin) and its carried cos φ_i, sin φ_i."""
-    f = 2.0 * p[1] / (p[2] * p[2])
+def _leg_factor(p):  # pragma: no cover - compiled
+    """2 LI/LS², h_i's factor: once per call, not per leg (the stores between the legs would make
+    LLVM recompute the division, not knowing they cannot change p)."""
+    return 2.0 * p[1] / (p[2] * p[2])
+
+
+@jit(inline="always")
+def _leg_reach_margin(p, u, c, i):  # pragma: no cover - compiled
+    """Leg i's crank-plane reach at pose u, (du, dw, k) as _crank_plane, and its closed-form cos²γ
+    = (ρ − k)(ρ + k)/LS², ρ = |(du, dw)|: < 0 where the leg cannot close, −inf where not a number."""
+    du, dw, k = _crank_plane(p, u, c, 1 + i * LEG)
+    rho = _norm2(du, dw)
+    tau2 = (rho - k) * (rho + k) / (p[2] * p[2])
+    return du, dw, k, (tau2 if math.isfinite(tau2) else -math.inf)
+
+
+@jit(inline="always")
+def _leg_h(p, v, i, f):  # pragma: no cover - compiled
+    """(h_i, ∂h_i/∂φ_i) from leg i's crank-plane reach (begin_margin) and its carried cos φ_i, sin φ_i;
+    f = _leg_factor(p)."""
     cph, sph = v[6 + 2 * i], v[7 + 2 * i]
     k, du, dw = v[18 + 3 * i], v[19 + 3 * i], v[20 + 3 * i]
     return f * (k - (du * cph + dw * sph)), f * (du * sph - dw * cph)
