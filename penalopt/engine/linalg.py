@@ -169,8 +169,11 @@ def conditioning(mode, jv, ju, dscale, root_sign, scaled, w):  # pragma: no cove
 GRAM_FLOOR = 0.05
 # Where 1/κ₂ is only averaged (the GDI alone: no dexterity test, no worst 1/κ₂, no workspace
 # fraction), the lanes keep the Gram route down to this: its error there is absolute, about
-# n·ε/(2·(1/κ₂)) ≤ 1e-11, a millionth of a millionth of a GDI in %, and Jacobi (three times the
-# cost of a whole pose) is left to the matrices below it, or where the Gram route fails
+# ε/(1/κ₂) (measured ≤ 0.75 ε/(1/κ₂) against an SVD), at most 2e-12 at the floor, 2e-10 of a
+# percent on a GDI; Jacobi (three times the cost of a whole pose) is left to the matrices below
+# it, or where the Gram route fails. (The lanes' loops over the lanes repeat one shape, a sum
+# per lane, on different arrays: written out, as in hunt_kernel.py, not through a helper whose
+# inlining would have to be checked against the bits again.)
 MEAN_FLOOR = 1e-4
 
 
